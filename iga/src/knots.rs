@@ -35,6 +35,70 @@ pub enum IgaError {
         /// The weight.
         value: f64,
     },
+    /// Two patch faces declared as an interface that do not match.
+    #[error("interface patch {patch_a} face {face_a} / patch {patch_b} face {face_b}: {detail}")]
+    Interface {
+        /// First patch.
+        patch_a: usize,
+        /// Its face (u0, u1, v0, v1, w0, w1).
+        face_a: String,
+        /// Second patch.
+        patch_b: usize,
+        /// Its face.
+        face_b: String,
+        /// What does not match.
+        detail: String,
+    },
+    /// A geometry map whose Jacobian is singular or inverted at a quadrature point.
+    #[error("patch {patch}, element {element:?}: Jacobian determinant {det:e} at ξ = {xi:?}")]
+    Jacobian {
+        /// Patch.
+        patch: usize,
+        /// Knot-span indices of the element in u, v, w.
+        element: [usize; 3],
+        /// Parametric point.
+        xi: [f64; 3],
+        /// The determinant.
+        det: f64,
+    },
+    /// A boundary name the domain does not define.
+    #[error("no boundary named {name:?} (the domain has {known})")]
+    Boundary {
+        /// The name asked for.
+        name: String,
+        /// The names that exist.
+        known: String,
+    },
+    /// A direct factorization failed (e.g. the matrix is not positive definite).
+    #[error("{what} factorization failed: {detail}")]
+    Factorization {
+        /// Which factorization.
+        what: &'static str,
+        /// faer's reason.
+        detail: String,
+    },
+    /// An iterative method stopped before reaching its tolerance.
+    #[error(
+        "{method} did not converge: relative residual {residual:e} after {iterations} iterations (target {target:e})"
+    )]
+    NoConvergence {
+        /// The method.
+        method: &'static str,
+        /// Iterations done.
+        iterations: usize,
+        /// Relative residual ‖b − Ax‖/‖b‖ reached.
+        residual: f64,
+        /// The tolerance asked for.
+        target: f64,
+    },
+    /// Writing or reading output failed.
+    #[error("output {path}: {detail}")]
+    Output {
+        /// The file.
+        path: String,
+        /// The cause.
+        detail: String,
+    },
 }
 
 /// A validated open knot vector.

@@ -10,7 +10,8 @@
 //! | [`curve`] | NURBS curves, exact circles, knot insertion, degree elevation |
 //! | [`quadrature`] | Gauss–Legendre rules on [−1, 1] and on elements |
 //! | [`surface`] | tensor-product NURBS surfaces, exact cylinders and tori |
-//! | [`volume`] | trivariate NURBS volumes with Jacobians, the exact thick-walled tube |
+//! | [`volume`] | trivariate NURBS volumes with Jacobians, h- and p-refinement, the exact thick-walled tube |
+//! | [`multipatch`] | patches joined C⁰, global numbering, named boundaries, O-grid tube and cylinder |
 //!
 //! ## Example
 //! ```
@@ -29,6 +30,7 @@
 pub mod basis;
 pub mod curve;
 pub mod knots;
+pub mod multipatch;
 pub mod quadrature;
 pub mod surface;
 pub mod volume;

@@ -121,24 +121,40 @@ impl NurbsVolume {
         &self.knots
     }
 
-    /// The same volume with the knot `t` inserted once in direction `dir` (0, 1, 2): Boehm's
-    /// insertion on every line of control points along that direction.
+    /// The control points (u fastest).
+    pub fn points(&self) -> &[[f64; 3]] {
+        &self.points
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// Number of basis functions in each direction.
+    pub fn num_basis(&self) -> [usize; 3] {
+        std::array::from_fn(|d| self.knots[d].num_basis())
+    }
+
+    /// The same volume with other control points (e.g. displaced), weights and knots kept.
     ///
     /// # Errors
-    /// [`IgaError::InvalidKnots`] if the multiplicity would exceed the degree.
-    ///
-    /// # Panics
-    /// If `dir` > 2.
-    pub fn insert_knot(&self, dir: usize, t: f64) -> Result<Self, IgaError> {
+    /// [`IgaError::ControlPoints`] if the count differs.
+    pub fn with_points(&self, points: Vec<[f64; 3]>) -> Result<Self, IgaError> {
+        Self::new(self.knots.clone(), points, self.weights.clone())
+    }
+
+    /// Applies a curve operation to every line of control points along `dir`.
+    fn map_lines(
+        &self,
+        dir: usize,
+        op: impl Fn(NurbsCurve<3>) -> Result<NurbsCurve<3>, IgaError>,
+    ) -> Result<Self, IgaError> {
         assert!(dir < 3, "a volume has directions 0, 1, 2");
-        let n: [usize; 3] = std::array::from_fn(|d| self.knots[d].num_basis());
-        let mut m = n;
-        m[dir] += 1;
-        let index = |c: [usize; 3], n: [usize; 3]| c[0] + n[0] * (c[1] + n[1] * c[2]);
-        let mut pts = vec![[0.0; 3]; m[0] * m[1] * m[2]];
-        let mut ws = vec![0.0; pts.len()];
+        let n = self.num_basis();
         let (a, b) = ((dir + 1) % 3, (dir + 2) % 3);
-        let mut new_knots = None;
+        let index = |c: [usize; 3], n: [usize; 3]| c[0] + n[0] * (c[1] + n[1] * c[2]);
+        let mut out: Option<(KnotVector, [usize; 3], Vec<[f64; 3]>, Vec<f64>)> = None;
         for ia in 0..n[a] {
             for ib in 0..n[b] {
                 let at = |k: usize| {
@@ -151,19 +167,69 @@ impl NurbsVolume {
                 let line_p: Vec<[f64; 3]> =
                     (0..n[dir]).map(|k| self.points[index(at(k), n)]).collect();
                 let line_w: Vec<f64> = (0..n[dir]).map(|k| self.weights[index(at(k), n)]).collect();
-                let refined =
-                    NurbsCurve::new(self.knots[dir].clone(), line_p, line_w)?.insert_knot(t)?;
+                let refined = op(NurbsCurve::new(self.knots[dir].clone(), line_p, line_w)?)?;
+                let (_, m, pts, ws) = out.get_or_insert_with(|| {
+                    let mut m = n;
+                    m[dir] = refined.points().len();
+                    let len = m[0] * m[1] * m[2];
+                    (
+                        refined.knots().clone(),
+                        m,
+                        vec![[0.0; 3]; len],
+                        vec![0.0; len],
+                    )
+                });
                 for k in 0..m[dir] {
-                    let idx = index(at(k), m);
+                    let idx = index(at(k), *m);
                     pts[idx] = refined.points()[k];
                     ws[idx] = refined.weights()[k];
                 }
-                new_knots.get_or_insert_with(|| refined.knots().clone());
             }
         }
+        let (kv, _, pts, ws) = out.expect("at least one line");
         let mut knots = self.knots.clone();
-        knots[dir] = new_knots.expect("at least one line");
+        knots[dir] = kv;
         Self::new(knots, pts, ws)
+    }
+
+    /// The same volume with the knot `t` inserted once in direction `dir` (0, 1, 2): Boehm's
+    /// insertion on every line of control points along that direction.
+    ///
+    /// # Errors
+    /// [`IgaError::InvalidKnots`] if the multiplicity would exceed the degree.
+    ///
+    /// # Panics
+    /// If `dir` > 2.
+    pub fn insert_knot(&self, dir: usize, t: f64) -> Result<Self, IgaError> {
+        self.map_lines(dir, |c| c.insert_knot(t))
+    }
+
+    /// The same volume one degree higher in direction `dir`, every multiplicity raised by one
+    /// (continuity kept), by [`NurbsCurve::elevate_degree`] on each line of control points.
+    ///
+    /// # Panics
+    /// If `dir` > 2.
+    pub fn elevate_degree(&self, dir: usize) -> Self {
+        self.map_lines(dir, |c| Ok(c.elevate_degree()))
+            .expect("degree elevation of a valid volume is valid")
+    }
+
+    /// Uniform h-refinement: every knot span in direction `dir` split into `parts` equal spans.
+    ///
+    /// # Panics
+    /// If `dir` > 2 or `parts` is 0.
+    pub fn subdivide(&self, dir: usize, parts: usize) -> Self {
+        assert!(parts > 0, "at least one part per span");
+        let spans: Vec<(f64, f64)> = self.knots[dir].elements().map(|(_, a, b)| (a, b)).collect();
+        self.map_lines(dir, |mut c| {
+            for &(a, b) in &spans {
+                for k in 1..parts {
+                    c = c.insert_knot(a + (b - a) * k as f64 / parts as f64)?;
+                }
+            }
+            Ok(c)
+        })
+        .expect("interior insertion of new knots is valid")
     }
 }
 
@@ -247,6 +313,15 @@ mod tests {
             .unwrap();
         assert_eq!(r.knots()[0].num_basis(), 11);
         assert_eq!(r.knots()[1].num_basis(), 3);
+        // Degree elevation in every direction, then a uniform subdivision.
+        let r = r
+            .elevate_degree(0)
+            .elevate_degree(1)
+            .elevate_degree(2)
+            .elevate_degree(1)
+            .subdivide(2, 3);
+        assert_eq!(r.knots()[1].degree(), 3);
+        assert_eq!(r.knots()[2].elements().count(), 6);
         let (mut e1, mut e2) = (v.workspace(), r.workspace());
         let mut worst: f64 = 0.0;
         for xi in samples() {
