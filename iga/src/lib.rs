@@ -9,8 +9,10 @@
 //! | [`basis`] | B-spline basis functions and their derivatives, evaluated into caller buffers |
 //! | [`curve`] | NURBS curves, exact circles, knot insertion, degree elevation |
 //! | [`quadrature`] | Gauss–Legendre rules on [−1, 1] and on elements |
+//! | [`solve`] | sparse Cholesky and LU with the symbolic analysis reused |
 //! | [`surface`] | tensor-product NURBS surfaces, exact cylinders and tori |
 //! | [`volume`] | trivariate NURBS volumes with Jacobians, h- and p-refinement, the exact thick-walled tube |
+//! | [`assembly`] | elements, basis and geometry at quadrature points, kernels, parallel assembly, Dirichlet conditions |
 //! | [`multipatch`] | patches joined C⁰, global numbering, named boundaries, O-grid tube and cylinder |
 //!
 //! ## Example
@@ -26,12 +28,16 @@
 //! assert_eq!(span, 3);
 //! ```
 #![deny(missing_docs)]
+// Index loops over small fixed dimensions read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
 
+pub mod assembly;
 pub mod basis;
 pub mod curve;
 pub mod knots;
 pub mod multipatch;
 pub mod quadrature;
+pub mod solve;
 pub mod surface;
 pub mod volume;
 

@@ -154,7 +154,8 @@ impl NurbsVolume {
         let n = self.num_basis();
         let (a, b) = ((dir + 1) % 3, (dir + 2) % 3);
         let index = |c: [usize; 3], n: [usize; 3]| c[0] + n[0] * (c[1] + n[1] * c[2]);
-        let mut out: Option<(KnotVector, [usize; 3], Vec<[f64; 3]>, Vec<f64>)> = None;
+        type Lines = (KnotVector, [usize; 3], Vec<[f64; 3]>, Vec<f64>);
+        let mut out: Option<Lines> = None;
         for ia in 0..n[a] {
             for ib in 0..n[b] {
                 let at = |k: usize| {

@@ -1,0 +1,1316 @@
+//! Element iteration, basis and geometry at quadrature points, and assembly into a sparse
+//! pattern computed once.
+//!
+//! ## The pieces
+//! - [`elements`]: every non-empty knot span of every patch, as an [`Element`].
+//! - [`ElementEval`]: for one element, at every tensor Gauss point, the rational basis
+//!   Rₐ = wₐ Nₐ / W, its physical gradient ∇Rₐ = J⁻ᵀ ∂Rₐ/∂ξ, the point x, the Jacobian J =
+//!   ∂x/∂ξ and the weight dx = |det J| w_q. Built once per patch (degrees and rule), refilled
+//!   per element into its own buffers (no allocation per element).
+//! - [`Kernel`]: the weak form. The assembler zeroes the local matrix and vector, calls
+//!   [`Kernel::element`] with the evaluated element, and scatters the result.
+//! - [`Assembler`]: the sparsity pattern (a degree of freedom couples with every one whose
+//!   support meets its own), computed once; serial assembly in element order, and parallel
+//!   assembly with rayon over element colours (no two elements of one colour share a degree of
+//!   freedom, so each thread adds into disjoint entries without locks).
+//! - [`apply_dirichlet`] (elimination with lifting) and [`project_boundary`] (L²-projected
+//!   boundary data).
+//!
+//! Degrees of freedom are interleaved: component c of global control point g is g·n_c + c.
+//! Local matrices are row-major over local dofs a·n_c + c, a the element's local function
+//! (u index fastest).
+
+use std::sync::Arc;
+
+use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat, Triplet};
+use rayon::prelude::*;
+
+use crate::basis::BasisEval;
+use crate::knots::IgaError;
+use crate::multipatch::{Multipatch, PatchFace, local_index};
+use crate::quadrature::GaussLegendre;
+use crate::volume::NurbsVolume;
+
+/// One element: a non-empty knot span of a patch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Element {
+    /// Patch index.
+    pub patch: usize,
+    /// Knot-span index (into the knot vector) in u, v, w.
+    pub span: [usize; 3],
+    /// Parametric lower corner.
+    pub lo: [f64; 3],
+    /// Parametric upper corner.
+    pub hi: [f64; 3],
+}
+
+/// Every element of every patch, patch by patch, u fastest.
+pub fn elements(mp: &Multipatch) -> Vec<Element> {
+    let mut out = Vec::with_capacity(mp.num_elements());
+    for (patch, p) in mp.patches().iter().enumerate() {
+        let spans: Vec<Vec<(usize, f64, f64)>> =
+            (0..3).map(|d| p.knots()[d].elements().collect()).collect();
+        for &(s2, a2, b2) in &spans[2] {
+            for &(s1, a1, b1) in &spans[1] {
+                for &(s0, a0, b0) in &spans[0] {
+                    out.push(Element {
+                        patch,
+                        span: [s0, s1, s2],
+                        lo: [a0, a1, a2],
+                        hi: [b0, b1, b2],
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Writes the global control-point indices of an element's local functions into `out`.
+pub fn element_nodes(mp: &Multipatch, el: &Element, out: &mut Vec<usize>) {
+    let p = &mp.patches()[el.patch];
+    let n = p.num_basis();
+    let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());
+    let g = mp.global(el.patch);
+    out.clear();
+    for r2 in 0..=deg[2] {
+        for r1 in 0..=deg[1] {
+            for r0 in 0..=deg[0] {
+                let c = [
+                    el.span[0] - deg[0] + r0,
+                    el.span[1] - deg[1] + r1,
+                    el.span[2] - deg[2] + r2,
+                ];
+                out.push(g[local_index(c, n)]);
+            }
+        }
+    }
+}
+
+/// Basis and geometry of one element at its quadrature points.
+#[derive(Clone, Debug)]
+pub struct ElementEval {
+    patch: usize,
+    deg: [usize; 3],
+    nloc: usize,
+    rules: [GaussLegendre; 3],
+    basis: [BasisEval; 3],
+    q1: [Vec<f64>; 3],
+    w1: [Vec<f64>; 3],
+    b1: [Vec<f64>; 3],
+    d1: [Vec<f64>; 3],
+    ctrl: Vec<[f64; 3]>,
+    wts: Vec<f64>,
+    nodes: Vec<usize>,
+    dn: Vec<[f64; 4]>,
+    // Per quadrature point.
+    nq: usize,
+    xi: Vec<[f64; 3]>,
+    x: Vec<[f64; 3]>,
+    jac: Vec<[[f64; 3]; 3]>,
+    dx: Vec<f64>,
+    val: Vec<f64>,
+    grad: Vec<[f64; 3]>,
+    element: Option<Element>,
+    face_dir: Option<usize>,
+}
+
+impl ElementEval {
+    /// A workspace for the elements of patch `patch` with `quad` Gauss points per direction.
+    pub fn new(mp: &Multipatch, patch: usize, quad: [usize; 3]) -> Self {
+        let p = &mp.patches()[patch];
+        let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());
+        let nloc = (deg[0] + 1) * (deg[1] + 1) * (deg[2] + 1);
+        let nq = quad[0] * quad[1] * quad[2];
+        Self {
+            patch,
+            deg,
+            nloc,
+            rules: quad.map(GaussLegendre::new),
+            basis: std::array::from_fn(|d| BasisEval::new(&p.knots()[d], 1)),
+            q1: quad.map(|n| vec![0.0; n]),
+            w1: quad.map(|n| vec![0.0; n]),
+            b1: std::array::from_fn(|d| vec![0.0; quad[d] * (deg[d] + 1)]),
+            d1: std::array::from_fn(|d| vec![0.0; quad[d] * (deg[d] + 1)]),
+            ctrl: vec![[0.0; 3]; nloc],
+            wts: vec![0.0; nloc],
+            nodes: Vec::with_capacity(nloc),
+            dn: vec![[0.0; 4]; nloc],
+            nq,
+            xi: vec![[0.0; 3]; nq],
+            x: vec![[0.0; 3]; nq],
+            jac: vec![[[0.0; 3]; 3]; nq],
+            dx: vec![0.0; nq],
+            val: vec![0.0; nq * nloc],
+            grad: vec![[0.0; 3]; nq * nloc],
+            element: None,
+            face_dir: None,
+        }
+    }
+
+    /// The patch this workspace serves.
+    pub fn patch(&self) -> usize {
+        self.patch
+    }
+
+    /// Evaluates everything at the Gauss points of `el`.
+    ///
+    /// # Errors
+    /// [`IgaError::Jacobian`] at a point where det J is zero, not finite, or negligible against
+    /// |J|³.
+    ///
+    /// # Panics
+    /// If `el` belongs to another patch than the workspace.
+    pub fn compute(&mut self, mp: &Multipatch, el: &Element) -> Result<(), IgaError> {
+        assert_eq!(el.patch, self.patch, "element of another patch");
+        for d in 0..3 {
+            let (nodes, weights) = (&mut self.q1[d], &mut self.w1[d]);
+            self.rules[d].map_into(el.lo[d], el.hi[d], nodes, weights);
+        }
+        self.fill(mp, el, false)
+    }
+
+    /// Evaluates at the Gauss points of the face `face` of `el` (its parametric coordinate in
+    /// the face's direction fixed at the end knot). [`dx`](Self::dx) then holds the area weight
+    /// |∂x/∂ξₐ × ∂x/∂ξ_b| wₐ w_b, and [`normal`](Self::normal) the outward unit normal.
+    ///
+    /// # Errors
+    /// As [`compute`](Self::compute).
+    pub fn compute_face(
+        &mut self,
+        mp: &Multipatch,
+        el: &Element,
+        face: crate::multipatch::Face,
+    ) -> Result<(), IgaError> {
+        assert_eq!(el.patch, self.patch, "element of another patch");
+        for d in 0..3 {
+            if d == face.dir {
+                let t = if face.upper { el.hi[d] } else { el.lo[d] };
+                self.q1[d].iter_mut().for_each(|q| *q = t);
+                // One node carries the face; the rest get weight 0.
+                self.w1[d].iter_mut().for_each(|w| *w = 0.0);
+                self.w1[d][0] = 1.0;
+            } else {
+                let (nodes, weights) = (&mut self.q1[d], &mut self.w1[d]);
+                self.rules[d].map_into(el.lo[d], el.hi[d], nodes, weights);
+            }
+        }
+        self.fill(mp, el, true)?;
+        let (a, b) = ((face.dir + 1) % 3, (face.dir + 2) % 3);
+        let (a, b) = (a.min(b), a.max(b));
+        let sign = if face.upper { 1.0 } else { -1.0 };
+        for q in 0..self.nq {
+            let j = &self.jac[q];
+            let ta = [j[0][a], j[1][a], j[2][a]];
+            let tb = [j[0][b], j[1][b], j[2][b]];
+            let tn = [j[0][face.dir], j[1][face.dir], j[2][face.dir]];
+            let n = cross(ta, tb);
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let outward = if dot(n, tn) * sign >= 0.0 { 1.0 } else { -1.0 };
+            // Weight of this node: product of the in-face weights (the face node's is 1 or 0).
+            self.dx[q] *= len;
+            // Store the normal in the Jacobian's place of the face direction.
+            self.jac[q][0][face.dir] = outward * n[0] / len;
+            self.jac[q][1][face.dir] = outward * n[1] / len;
+            self.jac[q][2][face.dir] = outward * n[2] / len;
+        }
+        self.face_dir = Some(face.dir);
+        Ok(())
+    }
+
+    fn fill(&mut self, mp: &Multipatch, el: &Element, face: bool) -> Result<(), IgaError> {
+        self.face_dir = None;
+        let p: &NurbsVolume = &mp.patches()[el.patch];
+        let deg = self.deg;
+        for d in 0..3 {
+            let n = deg[d] + 1;
+            for (k, &t) in self.q1[d].iter().enumerate() {
+                self.basis[d].eval(&p.knots()[d], t);
+                self.b1[d][k * n..(k + 1) * n].copy_from_slice(self.basis[d].derivative(0));
+                self.d1[d][k * n..(k + 1) * n].copy_from_slice(self.basis[d].derivative(1));
+            }
+        }
+        element_nodes(mp, el, &mut self.nodes);
+        let nb = p.num_basis();
+        let mut a = 0;
+        for r2 in 0..=deg[2] {
+            for r1 in 0..=deg[1] {
+                for r0 in 0..=deg[0] {
+                    let c = [
+                        el.span[0] - deg[0] + r0,
+                        el.span[1] - deg[1] + r1,
+                        el.span[2] - deg[2] + r2,
+                    ];
+                    let i = local_index(c, nb);
+                    self.ctrl[a] = p.points()[i];
+                    self.wts[a] = p.weights()[i];
+                    a += 1;
+                }
+            }
+        }
+        let nq = [self.q1[0].len(), self.q1[1].len(), self.q1[2].len()];
+        let n = [deg[0] + 1, deg[1] + 1, deg[2] + 1];
+        let nloc = self.nloc;
+        let mut q = 0;
+        for k2 in 0..nq[2] {
+            for k1 in 0..nq[1] {
+                for k0 in 0..nq[0] {
+                    let wq = self.w1[0][k0] * self.w1[1][k1] * self.w1[2][k2];
+                    let (b0, b1, b2) = (
+                        &self.b1[0][k0 * n[0]..],
+                        &self.b1[1][k1 * n[1]..],
+                        &self.b1[2][k2 * n[2]..],
+                    );
+                    let (d0, d1, d2) = (
+                        &self.d1[0][k0 * n[0]..],
+                        &self.d1[1][k1 * n[1]..],
+                        &self.d1[2][k2 * n[2]..],
+                    );
+                    let mut w = [0.0; 4];
+                    let mut a = 0;
+                    for r2 in 0..n[2] {
+                        for r1 in 0..n[1] {
+                            let (v12, d1v2, v1d2) =
+                                (b1[r1] * b2[r2], d1[r1] * b2[r2], b1[r1] * d2[r2]);
+                            for r0 in 0..n[0] {
+                                let wt = self.wts[a];
+                                let t = [
+                                    wt * b0[r0] * v12,
+                                    wt * d0[r0] * v12,
+                                    wt * b0[r0] * d1v2,
+                                    wt * b0[r0] * v1d2,
+                                ];
+                                for c in 0..4 {
+                                    w[c] += t[c];
+                                }
+                                self.dn[a] = t;
+                                a += 1;
+                            }
+                        }
+                    }
+                    let inv_w = 1.0 / w[0];
+                    let mut x = [0.0; 3];
+                    let mut jac = [[0.0; 3]; 3];
+                    let val = &mut self.val[q * nloc..(q + 1) * nloc];
+                    let grad = &mut self.grad[q * nloc..(q + 1) * nloc];
+                    for a in 0..nloc {
+                        let t = self.dn[a];
+                        let r = t[0] * inv_w;
+                        let dr = [
+                            (t[1] - r * w[1]) * inv_w,
+                            (t[2] - r * w[2]) * inv_w,
+                            (t[3] - r * w[3]) * inv_w,
+                        ];
+                        val[a] = r;
+                        grad[a] = dr;
+                        let pa = self.ctrl[a];
+                        for c in 0..3 {
+                            x[c] += r * pa[c];
+                            for k in 0..3 {
+                                jac[c][k] += pa[c] * dr[k];
+                            }
+                        }
+                    }
+                    let (det, inv) = det_inv(&jac);
+                    let scale = jac.iter().flatten().map(|v| v * v).sum::<f64>();
+                    let singular = !det.is_finite() || det.abs() <= 1e-14 * scale.powf(1.5);
+                    if singular && !face {
+                        return Err(IgaError::Jacobian {
+                            patch: el.patch,
+                            element: el.span,
+                            xi: [self.q1[0][k0], self.q1[1][k1], self.q1[2][k2]],
+                            det,
+                        });
+                    }
+                    if !singular {
+                        for g in grad.iter_mut() {
+                            let dr = *g;
+                            *g = std::array::from_fn(|c| {
+                                dr[0] * inv[0][c] + dr[1] * inv[1][c] + dr[2] * inv[2][c]
+                            });
+                        }
+                    }
+                    self.xi[q] = [self.q1[0][k0], self.q1[1][k1], self.q1[2][k2]];
+                    self.x[q] = x;
+                    self.jac[q] = jac;
+                    self.dx[q] = if face { wq } else { det.abs() * wq };
+                    q += 1;
+                }
+            }
+        }
+        self.element = Some(*el);
+        Ok(())
+    }
+
+    /// Number of local functions (control points of the element).
+    pub fn num_local(&self) -> usize {
+        self.nloc
+    }
+
+    /// Number of quadrature points.
+    pub fn num_points(&self) -> usize {
+        self.nq
+    }
+
+    /// The element last evaluated.
+    pub fn element(&self) -> Option<&Element> {
+        self.element.as_ref()
+    }
+
+    /// Global control-point index of each local function.
+    pub fn nodes(&self) -> &[usize] {
+        &self.nodes
+    }
+
+    /// Parametric coordinates of quadrature point q.
+    pub fn xi(&self, q: usize) -> [f64; 3] {
+        self.xi[q]
+    }
+
+    /// Physical point of quadrature point q.
+    pub fn x(&self, q: usize) -> [f64; 3] {
+        self.x[q]
+    }
+
+    /// Jacobian ∂x/∂ξ at q (for a face: its face-direction column replaced by the normal).
+    pub fn jacobian(&self, q: usize) -> &[[f64; 3]; 3] {
+        &self.jac[q]
+    }
+
+    /// Quadrature weight at q: |det J| w (volume) or the area weight (face).
+    pub fn dx(&self, q: usize) -> f64 {
+        self.dx[q]
+    }
+
+    /// Outward unit normal at q after [`compute_face`](Self::compute_face).
+    ///
+    /// # Panics
+    /// After a volume evaluation.
+    pub fn normal(&self, q: usize) -> [f64; 3] {
+        let d = self.face_dir.expect("normal of a face evaluation");
+        let j = &self.jac[q];
+        [j[0][d], j[1][d], j[2][d]]
+    }
+
+    /// Values of the local functions at q.
+    pub fn values(&self, q: usize) -> &[f64] {
+        &self.val[q * self.nloc..(q + 1) * self.nloc]
+    }
+
+    /// Physical gradients of the local functions at q (in a face evaluation: the gradient of
+    /// the volume functions, valid where the face Jacobian is regular).
+    pub fn gradients(&self, q: usize) -> &[[f64; 3]] {
+        &self.grad[q * self.nloc..(q + 1) * self.nloc]
+    }
+
+    /// Σₐ Rₐ(x_q) c[nodes[a]·nc + comp]: a field with coefficients `c` at q.
+    pub fn interpolate(&self, q: usize, c: &[f64], nc: usize, comp: usize) -> f64 {
+        self.values(q)
+            .iter()
+            .zip(&self.nodes)
+            .map(|(r, &g)| r * c[g * nc + comp])
+            .sum()
+    }
+
+    /// ∇ of a field with coefficients `c` at q.
+    pub fn interpolate_gradient(&self, q: usize, c: &[f64], nc: usize, comp: usize) -> [f64; 3] {
+        let mut g = [0.0; 3];
+        for (dr, &node) in self.gradients(q).iter().zip(&self.nodes) {
+            let v = c[node * nc + comp];
+            for k in 0..3 {
+                g[k] += dr[k] * v;
+            }
+        }
+        g
+    }
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Determinant and inverse of a 3 × 3 matrix (inverse meaningless when det = 0).
+pub fn det_inv(m: &[[f64; 3]; 3]) -> (f64, [[f64; 3]; 3]) {
+    let c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
+    let c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];
+    let c02 = m[1][0] * m[2][1] - m[1][1] * m[2][0];
+    let det = m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02;
+    let id = 1.0 / det;
+    let inv = [
+        [
+            c00 * id,
+            (m[0][2] * m[2][1] - m[0][1] * m[2][2]) * id,
+            (m[0][1] * m[1][2] - m[0][2] * m[1][1]) * id,
+        ],
+        [
+            c01 * id,
+            (m[0][0] * m[2][2] - m[0][2] * m[2][0]) * id,
+            (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * id,
+        ],
+        [
+            c02 * id,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) * id,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * id,
+        ],
+    ];
+    (det, inv)
+}
+
+/// A weak form, evaluated element by element.
+pub trait Kernel: Sync {
+    /// Unknowns per control point (1 scalar, 3 displacement, 4 velocity + pressure).
+    fn components(&self) -> usize {
+        1
+    }
+
+    /// Gauss points per direction for a patch of degrees `degree` (default p + 1).
+    fn quadrature(&self, degree: [usize; 3]) -> [usize; 3] {
+        degree.map(|p| p + 1)
+    }
+
+    /// Adds the element's contributions: `ke` (row-major, n × n, n = `ev.num_local()` ×
+    /// components, local dof a·n_c + c) and `fe` (n), each `None` when the caller does not
+    /// want it. Both arrive zeroed.
+    fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, fe: Option<&mut [f64]>);
+}
+
+/// A sparse matrix in faer's compressed-column layout over a shared, fixed pattern.
+#[derive(Clone, Debug)]
+pub struct SparseMatrix {
+    pattern: Arc<SymbolicSparseColMat<usize>>,
+    values: Vec<f64>,
+}
+
+impl SparseMatrix {
+    /// A zero matrix over `pattern`.
+    pub fn zeros(pattern: Arc<SymbolicSparseColMat<usize>>) -> Self {
+        let values = vec![0.0; pattern.row_idx().len()];
+        Self { pattern, values }
+    }
+
+    /// Order of the (square) matrix.
+    pub fn nrows(&self) -> usize {
+        self.pattern.nrows()
+    }
+
+    /// The shared pattern.
+    pub fn pattern(&self) -> &Arc<SymbolicSparseColMat<usize>> {
+        &self.pattern
+    }
+
+    /// The stored values, in pattern order.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// The stored values, mutable.
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.values
+    }
+
+    /// A faer view.
+    pub fn as_faer(&self) -> SparseColMatRef<'_, usize, f64> {
+        SparseColMatRef::new((*self.pattern).as_ref(), &self.values)
+    }
+
+    /// y = A x.
+    pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        let cp = self.pattern.col_ptr();
+        let ri = self.pattern.row_idx();
+        for (j, xj) in x.iter().enumerate() {
+            for k in cp[j]..cp[j + 1] {
+                y[ri[k]] += self.values[k] * xj;
+            }
+        }
+    }
+
+    /// Entry (i, j), zero outside the pattern.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let cp = self.pattern.col_ptr();
+        let rows = &self.pattern.row_idx()[cp[j]..cp[j + 1]];
+        rows.binary_search(&i)
+            .map(|k| self.values[cp[j] + k])
+            .unwrap_or(0.0)
+    }
+}
+
+/// Raw pointers shared by the threads of one colour; each writes entries no other touches.
+#[derive(Clone, Copy)]
+struct Shared {
+    matrix: *mut f64,
+    vector: *mut f64,
+}
+// SAFETY: used only within one colour, whose elements share no degree of freedom, so the
+// entries each element writes (rows and columns among its own dofs) are disjoint.
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
+
+/// Serial or parallel assembly.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// One thread, elements in order.
+    Serial,
+    /// rayon over the elements of each colour.
+    Parallel,
+}
+
+/// Elements, their colouring and the sparsity pattern of a multipatch space with `components`
+/// unknowns per control point.
+#[derive(Debug)]
+pub struct Assembler {
+    elements: Vec<Element>,
+    colors: Vec<Vec<usize>>,
+    /// Per node, its sorted neighbour nodes (the node-level pattern).
+    nbr_ptr: Vec<usize>,
+    nbr: Vec<usize>,
+    pattern: Arc<SymbolicSparseColMat<usize>>,
+    components: usize,
+    num_nodes: usize,
+}
+
+impl Assembler {
+    /// The pattern of `mp` with `components` unknowns per control point, and a greedy colouring
+    /// of its elements.
+    pub fn new(mp: &Multipatch, components: usize) -> Self {
+        let elements = elements(mp);
+        let nn = mp.num_global();
+        // Node → elements.
+        let mut el_nodes: Vec<Vec<usize>> = Vec::with_capacity(elements.len());
+        let mut count = vec![0usize; nn + 1];
+        let mut buf = Vec::new();
+        for el in &elements {
+            element_nodes(mp, el, &mut buf);
+            buf.sort_unstable();
+            buf.dedup();
+            for &g in &buf {
+                count[g + 1] += 1;
+            }
+            el_nodes.push(buf.clone());
+        }
+        for i in 0..nn {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut node_els = vec![0usize; count[nn]];
+        for (e, nodes) in el_nodes.iter().enumerate() {
+            for &g in nodes {
+                node_els[fill[g]] = e;
+                fill[g] += 1;
+            }
+        }
+        // Node neighbours by marking.
+        let mut mark = vec![usize::MAX; nn];
+        let mut nbr_ptr = Vec::with_capacity(nn + 1);
+        nbr_ptr.push(0);
+        let mut nbr = Vec::new();
+        let mut row = Vec::new();
+        for g in 0..nn {
+            row.clear();
+            for &e in &node_els[count[g]..count[g + 1]] {
+                for &m in &el_nodes[e] {
+                    if mark[m] != g {
+                        mark[m] = g;
+                        row.push(m);
+                    }
+                }
+            }
+            row.sort_unstable();
+            nbr.extend_from_slice(&row);
+            nbr_ptr.push(nbr.len());
+        }
+        // Dof-level pattern.
+        let nc = components;
+        let n = nn * nc;
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        col_ptr.push(0);
+        let mut row_idx = Vec::with_capacity(nbr.len() * nc * nc);
+        for g in 0..nn {
+            for _c in 0..nc {
+                for &m in &nbr[nbr_ptr[g]..nbr_ptr[g + 1]] {
+                    for cm in 0..nc {
+                        row_idx.push(m * nc + cm);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        // SAFETY: columns are sorted and unique (sorted unique neighbours, contiguous
+        // components), col_ptr is non-decreasing and ends at row_idx.len(), rows < n.
+        let pattern = unsafe { SymbolicSparseColMat::new_unchecked(n, n, col_ptr, None, row_idx) };
+        // Greedy colouring: lowest colour not used by any element sharing a node.
+        let mut used: Vec<Vec<u64>> = vec![Vec::new(); nn];
+        let mut colors: Vec<Vec<usize>> = Vec::new();
+        for (e, nodes) in el_nodes.iter().enumerate() {
+            let mut forbidden: Vec<u64> = Vec::new();
+            for &g in nodes {
+                for (w, bits) in used[g].iter().enumerate() {
+                    if forbidden.len() <= w {
+                        forbidden.resize(w + 1, 0);
+                    }
+                    forbidden[w] |= bits;
+                }
+            }
+            let mut c = 0;
+            while forbidden
+                .get(c / 64)
+                .is_some_and(|w| w & (1 << (c % 64)) != 0)
+            {
+                c += 1;
+            }
+            for &g in nodes {
+                if used[g].len() <= c / 64 {
+                    used[g].resize(c / 64 + 1, 0);
+                }
+                used[g][c / 64] |= 1 << (c % 64);
+            }
+            if colors.len() <= c {
+                colors.resize(c + 1, Vec::new());
+            }
+            colors[c].push(e);
+        }
+        Self {
+            elements,
+            colors,
+            nbr_ptr,
+            nbr,
+            pattern: Arc::new(pattern),
+            components,
+            num_nodes: nn,
+        }
+    }
+
+    /// The elements, in assembly order of [`Mode::Serial`].
+    pub fn elements(&self) -> &[Element] {
+        &self.elements
+    }
+
+    /// Number of element colours.
+    pub fn num_colors(&self) -> usize {
+        self.colors.len()
+    }
+
+    /// Number of unknowns.
+    pub fn num_dofs(&self) -> usize {
+        self.num_nodes * self.components
+    }
+
+    /// A zero matrix over the pattern.
+    pub fn matrix(&self) -> SparseMatrix {
+        SparseMatrix::zeros(self.pattern.clone())
+    }
+
+    /// The pattern.
+    pub fn pattern(&self) -> &Arc<SymbolicSparseColMat<usize>> {
+        &self.pattern
+    }
+
+    /// Position in the value array of the block (row node `r`, column node `c`), component 0, 0:
+    /// entry (r·n_c + i, c·n_c + j) is at this + (c-column j offset) + i.
+    fn position(&self, r: usize, c: usize) -> usize {
+        let nbrs = &self.nbr[self.nbr_ptr[c]..self.nbr_ptr[c + 1]];
+        let k = nbrs
+            .binary_search(&r)
+            .expect("pattern covers every element pair");
+        self.pattern.col_ptr()[c * self.components] + k * self.components
+    }
+
+    /// Assembles `kernel` over the elements of `mp` (the same numbering as at construction;
+    /// the control points may have moved) into `matrix` and/or `vector`, which are overwritten.
+    ///
+    /// # Errors
+    /// [`IgaError::Jacobian`] from an element's geometry.
+    ///
+    /// # Panics
+    /// If the kernel's components, the domain's size or the vector's length differ from the
+    /// assembler's.
+    pub fn assemble(
+        &self,
+        mp: &Multipatch,
+        kernel: &impl Kernel,
+        mut matrix: Option<&mut SparseMatrix>,
+        mut vector: Option<&mut [f64]>,
+        mode: Mode,
+    ) -> Result<(), IgaError> {
+        let nc = self.components;
+        assert_eq!(
+            kernel.components(),
+            nc,
+            "kernel and assembler components differ"
+        );
+        assert_eq!(mp.num_global(), self.num_nodes, "another domain");
+        if let Some(m) = matrix.as_deref_mut() {
+            assert!(
+                Arc::ptr_eq(&m.pattern, &self.pattern),
+                "matrix of another pattern"
+            );
+            m.values.iter_mut().for_each(|v| *v = 0.0);
+        }
+        if let Some(v) = vector.as_deref_mut() {
+            assert_eq!(v.len(), self.num_dofs(), "vector length");
+            v.iter_mut().for_each(|x| *x = 0.0);
+        }
+        let shared = Shared {
+            matrix: matrix
+                .as_mut()
+                .map_or(std::ptr::null_mut(), |m| m.values.as_mut_ptr()),
+            vector: vector
+                .as_mut()
+                .map_or(std::ptr::null_mut(), |v| v.as_mut_ptr()),
+        };
+        let want = (!shared.matrix.is_null(), !shared.vector.is_null());
+        let new_local = || Local {
+            ev: None,
+            ke: Vec::new(),
+            fe: Vec::new(),
+        };
+        match mode {
+            Mode::Serial => {
+                let mut local = new_local();
+                for el in &self.elements {
+                    // SAFETY: one thread.
+                    unsafe { self.one(mp, kernel, el, &mut local, shared, want)? };
+                }
+            }
+            Mode::Parallel => {
+                for color in &self.colors {
+                    color.par_iter().try_for_each_init(new_local, |local, &e| {
+                        // SAFETY: elements of one colour share no dof (see `Shared`).
+                        unsafe { self.one(mp, kernel, &self.elements[e], local, shared, want) }
+                    })?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluates, integrates and scatters one element.
+    ///
+    /// # Safety
+    /// No other thread may write the entries of this element's dofs meanwhile.
+    unsafe fn one(
+        &self,
+        mp: &Multipatch,
+        kernel: &impl Kernel,
+        el: &Element,
+        local: &mut Local,
+        shared: Shared,
+        want: (bool, bool),
+    ) -> Result<(), IgaError> {
+        let nc = self.components;
+        if local.ev.as_ref().is_none_or(|ev| ev.patch != el.patch) {
+            let p = &mp.patches()[el.patch];
+            let deg = std::array::from_fn(|d| p.knots()[d].degree());
+            local.ev = Some(ElementEval::new(mp, el.patch, kernel.quadrature(deg)));
+        }
+        let ev = local.ev.as_mut().expect("set above");
+        ev.compute(mp, el)?;
+        let n = ev.num_local() * nc;
+        local.ke.resize(n * n, 0.0);
+        local.fe.resize(n, 0.0);
+        local.ke.iter_mut().for_each(|v| *v = 0.0);
+        local.fe.iter_mut().for_each(|v| *v = 0.0);
+        kernel.element(
+            ev,
+            want.0.then_some(&mut local.ke[..]),
+            want.1.then_some(&mut local.fe[..]),
+        );
+        let nodes = ev.nodes();
+        if want.0 {
+            for (b, &gb) in nodes.iter().enumerate() {
+                for (a, &ga) in nodes.iter().enumerate() {
+                    let pos = self.position(ga, gb);
+                    for cb in 0..nc {
+                        let col_len =
+                            self.pattern.col_ptr()[gb * nc + cb] - self.pattern.col_ptr()[gb * nc];
+                        for ca in 0..nc {
+                            let v = local.ke[(a * nc + ca) * n + b * nc + cb];
+                            // SAFETY: within the pattern; exclusive per the caller.
+                            unsafe { *shared.matrix.add(pos + col_len + ca) += v };
+                        }
+                    }
+                }
+            }
+        }
+        if want.1 {
+            for (a, &ga) in nodes.iter().enumerate() {
+                for ca in 0..nc {
+                    // SAFETY: as above.
+                    unsafe { *shared.vector.add(ga * nc + ca) += local.fe[a * nc + ca] };
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+struct Local {
+    ev: Option<ElementEval>,
+    ke: Vec<f64>,
+    fe: Vec<f64>,
+}
+
+/// Imposes u_d = g_d for the dofs `dofs` by elimination with lifting, keeping the pattern:
+/// b_i −= A_id g_d for every other row, then row and column d are zeroed, A_dd = 1, b_d = g_d.
+/// A symmetric matrix stays symmetric (Cholesky still applies).
+///
+/// # Panics
+/// If `values` and `dofs` differ in length or a dof is out of range.
+pub fn apply_dirichlet(matrix: &mut SparseMatrix, rhs: &mut [f64], dofs: &[usize], values: &[f64]) {
+    assert_eq!(dofs.len(), values.len(), "one value per constrained dof");
+    let n = matrix.nrows();
+    let mut fixed = vec![f64::NAN; n];
+    for (&d, &g) in dofs.iter().zip(values) {
+        fixed[d] = g;
+    }
+    let cp = matrix.pattern.col_ptr().to_vec();
+    let ri = matrix.pattern.row_idx().to_vec();
+    for j in 0..n {
+        let gj = fixed[j];
+        for k in cp[j]..cp[j + 1] {
+            let i = ri[k];
+            if !gj.is_nan() {
+                if fixed[i].is_nan() {
+                    rhs[i] -= matrix.values[k] * gj;
+                }
+                matrix.values[k] = if i == j { 1.0 } else { 0.0 };
+            } else if !fixed[i].is_nan() {
+                matrix.values[k] = 0.0;
+            }
+        }
+    }
+    for (&d, &g) in dofs.iter().zip(values) {
+        rhs[d] = g;
+    }
+}
+
+/// Face elements of a boundary: (face, element) pairs, the element being the one of its patch
+/// adjacent to the face.
+pub fn face_elements(mp: &Multipatch, faces: &[PatchFace]) -> Vec<(PatchFace, Element)> {
+    let all = elements(mp);
+    let mut out = Vec::new();
+    for pf in faces {
+        let kv = &mp.patches()[pf.patch].knots()[pf.face.dir];
+        let (a, b) = kv.domain();
+        for el in all.iter().filter(|e| e.patch == pf.patch) {
+            let at = if pf.face.upper {
+                el.hi[pf.face.dir]
+            } else {
+                el.lo[pf.face.dir]
+            };
+            if at == if pf.face.upper { b } else { a } {
+                out.push((*pf, *el));
+            }
+        }
+    }
+    out
+}
+
+/// L² projection of boundary data g onto the trace space of the named boundaries (their union,
+/// so shared edges get one value): find gₕ = Σ_d g_d R_d over the control points on those faces
+/// with ∫_Γ R_c gₕ dΓ = ∫_Γ R_c g dΓ for every such c. Returns the constrained dofs
+/// (node·n_c + comp, sorted) and their values, ready for [`apply_dirichlet`].
+///
+/// # Errors
+/// [`IgaError::Boundary`] for an unknown name; [`IgaError::Factorization`] if the boundary
+/// mass matrix is singular.
+pub fn project_boundary(
+    mp: &Multipatch,
+    names: &[&str],
+    components: usize,
+    g: impl Fn([f64; 3]) -> Vec<f64>,
+) -> Result<(Vec<usize>, Vec<f64>), IgaError> {
+    let mut faces = Vec::new();
+    let mut nodes = Vec::new();
+    for name in names {
+        faces.extend_from_slice(mp.boundary(name)?);
+        nodes.extend(mp.boundary_nodes(name)?);
+    }
+    nodes.sort_unstable();
+    nodes.dedup();
+    let mut local = vec![usize::MAX; mp.num_global()];
+    for (k, &g) in nodes.iter().enumerate() {
+        local[g] = k;
+    }
+    let nb = nodes.len();
+    let mut trip = Vec::new();
+    let mut rhs = faer::Mat::<f64>::zeros(nb, components);
+    let mut evs: Vec<Option<ElementEval>> = vec![None; mp.patches().len()];
+    for (pf, el) in face_elements(mp, &faces) {
+        let ev = evs[pf.patch].get_or_insert_with(|| {
+            let p = &mp.patches()[pf.patch];
+            let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());
+            ElementEval::new(mp, pf.patch, deg.map(|p| p + 2))
+        });
+        ev.compute_face(mp, &el, pf.face)?;
+        for q in 0..ev.num_points() {
+            let w = ev.dx(q);
+            if w == 0.0 {
+                continue;
+            }
+            let gv = g(ev.x(q));
+            let vals = ev.values(q);
+            for (a, &ga) in ev.nodes().iter().enumerate() {
+                let la = local[ga];
+                if la == usize::MAX || vals[a] == 0.0 {
+                    continue;
+                }
+                for c in 0..components {
+                    rhs[(la, c)] += w * vals[a] * gv[c];
+                }
+                for (b, &gb) in ev.nodes().iter().enumerate() {
+                    let lb = local[gb];
+                    if lb != usize::MAX && vals[b] != 0.0 {
+                        trip.push(Triplet::new(la, lb, w * vals[a] * vals[b]));
+                    }
+                }
+            }
+        }
+    }
+    let m = SparseColMat::<usize, f64>::try_new_from_triplets(nb, nb, &trip).map_err(|e| {
+        IgaError::Factorization {
+            what: "boundary mass assembly",
+            detail: format!("{e:?}"),
+        }
+    })?;
+    let llt = m
+        .sp_cholesky(faer::Side::Lower)
+        .map_err(|e| IgaError::Factorization {
+            what: "boundary mass Cholesky",
+            detail: format!("{e:?}"),
+        })?;
+    use faer::linalg::solvers::SolveCore;
+    llt.solve_in_place_with_conj(faer::Conj::No, rhs.as_mut());
+    let mut dofs = Vec::with_capacity(nb * components);
+    let mut vals = Vec::with_capacity(nb * components);
+    for (k, &g) in nodes.iter().enumerate() {
+        for c in 0..components {
+            dofs.push(g * components + c);
+            vals.push(rhs[(k, c)]);
+        }
+    }
+    Ok((dofs, vals))
+}
+
+/// Ready-made kernels (used by the verification tests and benchmarks, and as examples).
+pub mod kernels {
+    use super::{ElementEval, Kernel};
+
+    /// The L² projection of a function f: ∫ Rₐ R_b dx (mass) and ∫ Rₐ f dx.
+    pub struct Mass<F> {
+        /// The function projected.
+        pub f: F,
+    }
+
+    impl<F: Fn([f64; 3]) -> f64 + Sync> Kernel for Mass<F> {
+        fn element(
+            &self,
+            ev: &ElementEval,
+            mut ke: Option<&mut [f64]>,
+            mut fe: Option<&mut [f64]>,
+        ) {
+            let n = ev.num_local();
+            for q in 0..ev.num_points() {
+                let (dx, r) = (ev.dx(q), ev.values(q));
+                if let Some(ke) = ke.as_deref_mut() {
+                    for a in 0..n {
+                        let ra = r[a] * dx;
+                        for b in 0..n {
+                            ke[a * n + b] += ra * r[b];
+                        }
+                    }
+                }
+                if let Some(fe) = fe.as_deref_mut() {
+                    let f = (self.f)(ev.x(q)) * dx;
+                    for a in 0..n {
+                        fe[a] += r[a] * f;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Poisson's problem −Δu = f: a(u, v) = ∫ ∇u·∇v dx, ℓ(v) = ∫ f v dx.
+    pub struct Laplace<F> {
+        /// The source f.
+        pub f: F,
+    }
+
+    impl<F: Fn([f64; 3]) -> f64 + Sync> Kernel for Laplace<F> {
+        fn element(
+            &self,
+            ev: &ElementEval,
+            mut ke: Option<&mut [f64]>,
+            mut fe: Option<&mut [f64]>,
+        ) {
+            let n = ev.num_local();
+            for q in 0..ev.num_points() {
+                let dx = ev.dx(q);
+                let g = ev.gradients(q);
+                if let Some(ke) = ke.as_deref_mut() {
+                    for a in 0..n {
+                        let ga = [g[a][0] * dx, g[a][1] * dx, g[a][2] * dx];
+                        let row = &mut ke[a * n..(a + 1) * n];
+                        for (kb, gb) in row.iter_mut().zip(g) {
+                            *kb += ga[0] * gb[0] + ga[1] * gb[1] + ga[2] * gb[2];
+                        }
+                    }
+                }
+                if let Some(fe) = fe.as_deref_mut() {
+                    let f = (self.f)(ev.x(q)) * dx;
+                    for (fa, r) in fe.iter_mut().zip(ev.values(q)) {
+                        *fa += r * f;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Linear elastodynamics' operator for a 3-vector u: ρ/Δt² mass plus isotropic stiffness,
+    /// a(u, v) = ∫ (m u·v + λ (∇·u)(∇·v) + 2μ ε(u):ε(v)) dx.
+    pub struct MassElasticity {
+        /// Mass coefficient m (ρ/Δt²).
+        pub mass: f64,
+        /// Lamé λ.
+        pub lambda: f64,
+        /// Lamé μ.
+        pub mu: f64,
+    }
+
+    impl Kernel for MassElasticity {
+        fn components(&self) -> usize {
+            3
+        }
+
+        fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, _fe: Option<&mut [f64]>) {
+            let Some(ke) = ke else { return };
+            let n = ev.num_local();
+            let nd = 3 * n;
+            for q in 0..ev.num_points() {
+                let (dx, r, g) = (ev.dx(q), ev.values(q), ev.gradients(q));
+                for a in 0..n {
+                    let (ra, ga) = (r[a] * dx, [g[a][0] * dx, g[a][1] * dx, g[a][2] * dx]);
+                    for b in 0..n {
+                        let gb = g[b];
+                        let m = self.mass * ra * r[b];
+                        let gg = ga[0] * gb[0] + ga[1] * gb[1] + ga[2] * gb[2];
+                        for i in 0..3 {
+                            let row = (3 * a + i) * nd + 3 * b;
+                            for j in 0..3 {
+                                // λ ∂ᵢRₐ ∂ⱼR_b + μ (∂ⱼRₐ ∂ᵢR_b + δᵢⱼ ∇Rₐ·∇R_b)
+                                let mut v = self.lambda * ga[i] * gb[j] + self.mu * ga[j] * gb[i];
+                                if i == j {
+                                    v += self.mu * gg + m;
+                                }
+                                ke[row + j] += v;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Errors of a discrete field against an exact solution: returns (‖u − uₕ‖_L², |u − uₕ|_H¹) with
+/// `quad_extra` more Gauss points per direction than the degree needs (p + 1 + extra), for a
+/// scalar field with coefficients `c` (one per control point).
+///
+/// # Errors
+/// [`IgaError::Jacobian`].
+pub fn error_norms(
+    mp: &Multipatch,
+    c: &[f64],
+    quad_extra: usize,
+    exact: impl Fn([f64; 3]) -> (f64, [f64; 3]),
+) -> Result<(f64, f64), IgaError> {
+    let (mut l2, mut h1) = (0.0, 0.0);
+    let mut ev: Option<ElementEval> = None;
+    for el in elements(mp) {
+        if ev.as_ref().is_none_or(|e| e.patch() != el.patch) {
+            let p = &mp.patches()[el.patch];
+            let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());
+            ev = Some(ElementEval::new(
+                mp,
+                el.patch,
+                deg.map(|p| p + 1 + quad_extra),
+            ));
+        }
+        let e = ev.as_mut().expect("set");
+        e.compute(mp, &el)?;
+        for q in 0..e.num_points() {
+            let (u, g) = exact(e.x(q));
+            let uh = e.interpolate(q, c, 1, 0);
+            let gh = e.interpolate_gradient(q, c, 1, 0);
+            l2 += (u - uh).powi(2) * e.dx(q);
+            h1 += ((g[0] - gh[0]).powi(2) + (g[1] - gh[1]).powi(2) + (g[2] - gh[2]).powi(2))
+                * e.dx(q);
+        }
+    }
+    Ok((l2.sqrt(), h1.sqrt()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::multipatch::{ogrid_cylinder, ring_tube};
+    use crate::solve::Cholesky;
+
+    fn linear(x: [f64; 3]) -> f64 {
+        1.0 + 2.0 * x[0] - x[1] + 0.5 * x[2]
+    }
+
+    /// A kernel with `extra` more Gauss points per direction.
+    struct Finer<K>(K, usize);
+
+    impl<K: Kernel> Kernel for Finer<K> {
+        fn components(&self) -> usize {
+            self.0.components()
+        }
+        fn quadrature(&self, degree: [usize; 3]) -> [usize; 3] {
+            degree.map(|p| p + 1 + self.1)
+        }
+        fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, fe: Option<&mut [f64]>) {
+            self.0.element(ev, ke, fe)
+        }
+    }
+
+    #[test]
+    fn patch_test_linear_fields_are_exact() {
+        // Isoparametric NURBS reproduce linear fields, so the L²-projected boundary data are
+        // the nodal values and the Laplace solution with f = 0 is the linear field itself (up
+        // to quadrature error).
+        let mp = ogrid_cylinder(1.0, 2.0, 0.45, None).refined(2, 2).unwrap();
+        let asm = Assembler::new(&mp, 1);
+        let mut a = asm.matrix();
+        let mut b = vec![0.0; asm.num_dofs()];
+        // The integrands are rational: with the default p + 1 Gauss points the quadrature error
+        // alone leaves 4e-4 here (2 elements per patch), with p + 5 it is at round-off.
+        let extra = 4;
+        asm.assemble(
+            &mp,
+            &Finer(kernels::Laplace { f: |_| 0.0 }, extra),
+            Some(&mut a),
+            Some(&mut b),
+            Mode::Serial,
+        )
+        .unwrap();
+        let (dofs, vals) =
+            project_boundary(&mp, &["inlet", "outlet", "lumen"], 1, |x| vec![linear(x)]).unwrap();
+        let (x, _) = mp.global_points();
+        for (&d, v) in dofs.iter().zip(&vals) {
+            assert!((v - linear(x[d])).abs() < 1e-12, "boundary dof {d}: {v}");
+        }
+        apply_dirichlet(&mut a, &mut b, &dofs, &vals);
+        Cholesky::new(&a).unwrap().solve_in_place(&mut b);
+        let worst = b
+            .iter()
+            .zip(&x)
+            .map(|(u, p)| (u - linear(*p)).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-11, "{worst}");
+    }
+
+    fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
+        let scale = a.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+            / scale
+    }
+
+    #[test]
+    fn parallel_assembly_equals_serial() {
+        let mp = ogrid_cylinder(1.0, 2.0, 0.45, Some(0.2))
+            .refined(2, 3)
+            .unwrap();
+        // Scalar Laplacian with a source.
+        let asm = Assembler::new(&mp, 1);
+        assert!(asm.num_colors() >= 27, "{} colours", asm.num_colors());
+        let k = kernels::Laplace {
+            f: |x: [f64; 3]| x[0].sin() + x[2],
+        };
+        let (mut a1, mut a2) = (asm.matrix(), asm.matrix());
+        let (mut b1, mut b2) = (vec![0.0; asm.num_dofs()], vec![0.0; asm.num_dofs()]);
+        asm.assemble(&mp, &k, Some(&mut a1), Some(&mut b1), Mode::Serial)
+            .unwrap();
+        asm.assemble(&mp, &k, Some(&mut a2), Some(&mut b2), Mode::Parallel)
+            .unwrap();
+        assert!(max_rel_diff(a1.values(), a2.values()) < 1e-13);
+        assert!(max_rel_diff(&b1, &b2) < 1e-13);
+        // Row sums of the stiffness vanish (constants are in the space).
+        let mut y = vec![0.0; asm.num_dofs()];
+        a1.mul_vec(&vec![1.0; asm.num_dofs()], &mut y);
+        let diag = (0..asm.num_dofs())
+            .map(|i| a1.get(i, i))
+            .fold(0.0, f64::max);
+        assert!(y.iter().all(|v| v.abs() < 1e-12 * diag));
+        // Vector mass + elasticity.
+        let asm3 = Assembler::new(&mp, 3);
+        let k3 = kernels::MassElasticity {
+            mass: 2.0,
+            lambda: 3.0,
+            mu: 1.5,
+        };
+        let (mut m1, mut m2) = (asm3.matrix(), asm3.matrix());
+        asm3.assemble(&mp, &k3, Some(&mut m1), None, Mode::Serial)
+            .unwrap();
+        asm3.assemble(&mp, &k3, Some(&mut m2), None, Mode::Parallel)
+            .unwrap();
+        assert!(max_rel_diff(m1.values(), m2.values()) < 1e-13);
+        // The mass part integrates the volume: 1ᵀ M 1 over one component = m · |Ω|.
+        let mut ones = vec![0.0; asm3.num_dofs()];
+        for i in 0..mp.num_global() {
+            ones[3 * i] = 1.0;
+        }
+        let mut y = vec![0.0; asm3.num_dofs()];
+        m1.mul_vec(&ones, &mut y);
+        let vol: f64 = ones.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>() / 2.0;
+        let exact = std::f64::consts::PI * 1.2f64.powi(2) * 2.0;
+        assert!((vol / exact - 1.0).abs() < 1e-5, "{vol} vs {exact}");
+    }
+
+    #[test]
+    fn face_normals_point_outward_and_areas_add_up() {
+        let mp = ring_tube(0.5, 1.0, 2.0).refined(2, 2).unwrap();
+        let pi = std::f64::consts::PI;
+        for (name, area, radial_sign) in [
+            ("inner", 2.0 * pi * 0.5 * 2.0, -1.0),
+            ("outer", 2.0 * pi * 1.0 * 2.0, 1.0),
+            ("inlet", pi * 0.75, 0.0),
+        ] {
+            let mut total = 0.0;
+            for (pf, el) in face_elements(&mp, mp.boundary(name).unwrap()) {
+                let mut ev = ElementEval::new(&mp, pf.patch, [4, 4, 4]);
+                ev.compute_face(&mp, &el, pf.face).unwrap();
+                for q in 0..ev.num_points() {
+                    total += ev.dx(q);
+                    if ev.dx(q) == 0.0 {
+                        continue;
+                    }
+                    let (x, n) = (ev.x(q), ev.normal(q));
+                    let r = x[0].hypot(x[1]);
+                    let nr = (n[0] * x[0] + n[1] * x[1]) / r;
+                    if radial_sign != 0.0 {
+                        assert!((nr - radial_sign).abs() < 1e-12, "{name}: n·e_r = {nr}");
+                    } else {
+                        assert!((n[2] + 1.0).abs() < 1e-12, "{name}: n = {n:?}");
+                    }
+                }
+            }
+            assert!(
+                (total / area - 1.0).abs() < 1e-6,
+                "{name}: {total} vs {area}"
+            );
+        }
+    }
+}
