@@ -1074,6 +1074,78 @@ pub mod kernels {
         }
     }
 
+    /// Steady convection–diffusion with SUPG stabilization (a nonsymmetric model of the
+    /// fluid's systems):
+    /// a(u, v) = ∫ κ ∇u·∇v + (b·∇u) v + τ (b·∇u)(b·∇v) dx, ℓ(v) = ∫ f (v + τ b·∇v) dx,
+    /// τ = (bᵀ G b + C_I κ² G:G)^{−1/2}, G = (∂ξ̂/∂x)ᵀ ∂ξ̂/∂x the element metric (ξ̂ ∈ [−1, 1]³),
+    /// C_I = 36. The diffusive part of the strong residual is dropped from the SUPG term.
+    pub struct ConvectionDiffusion<B, F> {
+        /// Diffusivity κ.
+        pub kappa: f64,
+        /// Convective velocity b(x).
+        pub velocity: B,
+        /// Source f(x).
+        pub f: F,
+    }
+
+    impl<B, F> Kernel for ConvectionDiffusion<B, F>
+    where
+        B: Fn([f64; 3]) -> [f64; 3] + Sync,
+        F: Fn([f64; 3]) -> f64 + Sync,
+    {
+        fn element(
+            &self,
+            ev: &ElementEval,
+            mut ke: Option<&mut [f64]>,
+            mut fe: Option<&mut [f64]>,
+        ) {
+            let n = ev.num_local();
+            let el = ev.element().expect("evaluated");
+            let mut bg = vec![0.0; n];
+            for q in 0..ev.num_points() {
+                let (dx, r, g) = (ev.dx(q), ev.values(q), ev.gradients(q));
+                let b = (self.velocity)(ev.x(q));
+                let (_, inv) = super::det_inv(ev.jacobian(q));
+                let mut gm = [[0.0; 3]; 3];
+                for k in 0..3 {
+                    let s = 2.0 / (el.hi[k] - el.lo[k]);
+                    for c in 0..3 {
+                        for d in 0..3 {
+                            gm[c][d] += s * s * inv[k][c] * inv[k][d];
+                        }
+                    }
+                }
+                let mut bgb = 0.0;
+                let mut gg = 0.0;
+                for c in 0..3 {
+                    for d in 0..3 {
+                        bgb += b[c] * gm[c][d] * b[d];
+                        gg += gm[c][d] * gm[c][d];
+                    }
+                }
+                let tau = 1.0 / (bgb + 36.0 * self.kappa * self.kappa * gg).sqrt();
+                for a in 0..n {
+                    bg[a] = b[0] * g[a][0] + b[1] * g[a][1] + b[2] * g[a][2];
+                }
+                if let Some(ke) = ke.as_deref_mut() {
+                    for a in 0..n {
+                        let (wa, sa) = (r[a] + tau * bg[a], g[a]);
+                        for c in 0..n {
+                            let diff = sa[0] * g[c][0] + sa[1] * g[c][1] + sa[2] * g[c][2];
+                            ke[a * n + c] += (self.kappa * diff + wa * bg[c]) * dx;
+                        }
+                    }
+                }
+                if let Some(fe) = fe.as_deref_mut() {
+                    let f = (self.f)(ev.x(q)) * dx;
+                    for a in 0..n {
+                        fe[a] += (r[a] + tau * bg[a]) * f;
+                    }
+                }
+            }
+        }
+    }
+
     /// Linear elastodynamics' operator for a 3-vector u: ρ/Δt² mass plus isotropic stiffness,
     /// a(u, v) = ∫ (m u·v + λ (∇·u)(∇·v) + 2μ ε(u):ε(v)) dx.
     pub struct MassElasticity {

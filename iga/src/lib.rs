@@ -9,6 +9,7 @@
 //! | [`basis`] | B-spline basis functions and their derivatives, evaluated into caller buffers |
 //! | [`curve`] | NURBS curves, exact circles, knot insertion, degree elevation |
 //! | [`quadrature`] | Gauss–Legendre rules on [−1, 1] and on elements |
+//! | [`krylov`] | restarted right-preconditioned GMRES, ILU(0) and Jacobi preconditioners |
 //! | [`solve`] | sparse Cholesky and LU with the symbolic analysis reused |
 //! | [`surface`] | tensor-product NURBS surfaces, exact cylinders and tori |
 //! | [`volume`] | trivariate NURBS volumes with Jacobians, h- and p-refinement, the exact thick-walled tube |
@@ -35,6 +36,7 @@ pub mod assembly;
 pub mod basis;
 pub mod curve;
 pub mod knots;
+pub mod krylov;
 pub mod multipatch;
 pub mod quadrature;
 pub mod solve;

@@ -1,0 +1,594 @@
+//! Restarted GMRES with right preconditioning, and the ILU(0) and Jacobi preconditioners.
+//!
+//! faer 0.24 has neither GMRES nor incomplete factorizations; the crates that offer them were
+//! tried here and found wanting (stale factors on refactorization, a hard-wired absolute
+//! tolerance), so both are written out below, over a row-compressed copy of the assembled
+//! matrix whose values can be refreshed in place for a fixed pattern.
+//!
+//! ## GMRES(m), right-preconditioned
+//! Solve A M⁻¹ y = b, x = M⁻¹ y: from x₀, r₀ = b − A x₀, v₁ = r₀/β, build the Arnoldi basis
+//! A M⁻¹ V_k = V_{k+1} H̄_k (modified Gram–Schmidt), keep zⱼ = M⁻¹ vⱼ, reduce H̄_k by Givens
+//! rotations so that ‖β e₁ − H̄_k y‖ (the true residual norm in exact arithmetic, since with
+//! right preconditioning the minimized residual is b − A x itself) is read off for free, and
+//! set x = x₀ + Z_k y_k. After every cycle of m steps, and before accepting convergence, the
+//! true residual ‖b − A x‖ is recomputed, so [`GmresInfo::residual`] is never an estimate.
+
+use rayon::prelude::*;
+
+use crate::assembly::SparseMatrix;
+use crate::knots::IgaError;
+
+/// y = A x for an operator of order n.
+pub trait LinearOperator: Sync {
+    /// Order.
+    fn nrows(&self) -> usize;
+    /// y = A x.
+    fn apply(&self, x: &[f64], y: &mut [f64]);
+}
+
+/// z = M⁻¹ r.
+pub trait Preconditioner: Sync {
+    /// z = M⁻¹ r.
+    fn apply(&self, r: &[f64], z: &mut [f64]);
+}
+
+/// No preconditioning.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Identity;
+
+impl Preconditioner for Identity {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        z.copy_from_slice(r);
+    }
+}
+
+/// A square matrix in compressed-row form, sharing the pattern of an assembled
+/// [`SparseMatrix`] (whose compressed columns it transposes once).
+#[derive(Clone, Debug)]
+pub struct CsrMatrix {
+    n: usize,
+    row_ptr: Vec<usize>,
+    col_idx: Vec<usize>,
+    values: Vec<f64>,
+    /// values[k] = csc.values()[source[k]].
+    source: Vec<usize>,
+}
+
+impl CsrMatrix {
+    /// The row-compressed copy of `a`.
+    pub fn from_csc(a: &SparseMatrix) -> Self {
+        let pat = a.pattern();
+        let n = a.nrows();
+        let (cp, ri) = (pat.col_ptr(), pat.row_idx());
+        let mut row_ptr = vec![0usize; n + 1];
+        for &i in ri {
+            row_ptr[i + 1] += 1;
+        }
+        for i in 0..n {
+            row_ptr[i + 1] += row_ptr[i];
+        }
+        let mut fill = row_ptr.clone();
+        let mut col_idx = vec![0usize; ri.len()];
+        let mut source = vec![0usize; ri.len()];
+        for j in 0..n {
+            for k in cp[j]..cp[j + 1] {
+                let i = ri[k];
+                col_idx[fill[i]] = j;
+                source[fill[i]] = k;
+                fill[i] += 1;
+            }
+        }
+        let values = source.iter().map(|&k| a.values()[k]).collect();
+        Self {
+            n,
+            row_ptr,
+            col_idx,
+            values,
+            source,
+        }
+    }
+
+    /// Copies new values of a matrix with the same pattern (each Newton iteration).
+    ///
+    /// # Panics
+    /// If the pattern's size differs.
+    pub fn refresh(&mut self, a: &SparseMatrix) {
+        assert_eq!(a.values().len(), self.values.len(), "another pattern");
+        let src = a.values();
+        self.values
+            .par_iter_mut()
+            .zip(&self.source)
+            .for_each(|(v, &k)| *v = src[k]);
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.values.len()
+    }
+}
+
+impl LinearOperator for CsrMatrix {
+    fn nrows(&self) -> usize {
+        self.n
+    }
+
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        y.par_chunks_mut(4096).enumerate().for_each(|(c, chunk)| {
+            let first = c * 4096;
+            for (r, yi) in chunk.iter_mut().enumerate() {
+                let i = first + r;
+                let mut s = 0.0;
+                for k in self.row_ptr[i]..self.row_ptr[i + 1] {
+                    s += self.values[k] * x[self.col_idx[k]];
+                }
+                *yi = s;
+            }
+        });
+    }
+}
+
+impl LinearOperator for SparseMatrix {
+    fn nrows(&self) -> usize {
+        SparseMatrix::nrows(self)
+    }
+
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.mul_vec(x, y);
+    }
+}
+
+/// Point Jacobi: M = diag(A).
+#[derive(Clone, Debug)]
+pub struct Jacobi {
+    inv_diag: Vec<f64>,
+}
+
+impl Jacobi {
+    /// From the diagonal of `a`.
+    ///
+    /// # Errors
+    /// [`IgaError::Factorization`] for a zero or non-finite diagonal entry (naming the row).
+    pub fn new(a: &CsrMatrix) -> Result<Self, IgaError> {
+        let mut inv_diag = vec![0.0; a.n];
+        for (i, d) in inv_diag.iter_mut().enumerate() {
+            let k = (a.row_ptr[i]..a.row_ptr[i + 1]).find(|&k| a.col_idx[k] == i);
+            let v = k.map_or(0.0, |k| a.values[k]);
+            if v == 0.0 || !v.is_finite() {
+                return Err(IgaError::Factorization {
+                    what: "Jacobi",
+                    detail: format!("diagonal entry {v} in row {i}"),
+                });
+            }
+            *d = 1.0 / v;
+        }
+        Ok(Self { inv_diag })
+    }
+}
+
+impl Preconditioner for Jacobi {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        z.par_iter_mut()
+            .zip(r)
+            .zip(&self.inv_diag)
+            .for_each(|((z, r), d)| *z = r * d);
+    }
+}
+
+/// Incomplete LU without fill, ILU(0): L U with the pattern of A, computed row by row
+/// (IKJ variant): for each row i and each k < i in its pattern, l_ik = a_ik / u_kk and
+/// a_ij −= l_ik u_kj for the j > k in both rows' patterns.
+#[derive(Clone, Debug)]
+pub struct Ilu0 {
+    n: usize,
+    row_ptr: Vec<usize>,
+    col_idx: Vec<usize>,
+    lu: Vec<f64>,
+    diag: Vec<usize>,
+}
+
+impl Ilu0 {
+    /// Factors `a`.
+    ///
+    /// # Errors
+    /// [`IgaError::Factorization`] for a missing, zero or non-finite pivot (naming the row).
+    pub fn new(a: &CsrMatrix) -> Result<Self, IgaError> {
+        let mut diag = vec![0usize; a.n];
+        for (i, d) in diag.iter_mut().enumerate() {
+            *d = (a.row_ptr[i]..a.row_ptr[i + 1])
+                .find(|&k| a.col_idx[k] == i)
+                .ok_or_else(|| IgaError::Factorization {
+                    what: "ILU(0)",
+                    detail: format!("row {i} has no diagonal entry"),
+                })?;
+        }
+        let mut f = Self {
+            n: a.n,
+            row_ptr: a.row_ptr.clone(),
+            col_idx: a.col_idx.clone(),
+            lu: Vec::new(),
+            diag,
+        };
+        f.refactor(a)?;
+        Ok(f)
+    }
+
+    /// Factors new values of the same pattern.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    ///
+    /// # Panics
+    /// If the pattern's size differs.
+    pub fn refactor(&mut self, a: &CsrMatrix) -> Result<(), IgaError> {
+        assert_eq!(a.values.len(), self.col_idx.len(), "another pattern");
+        self.lu.clear();
+        self.lu.extend_from_slice(&a.values);
+        let (rp, ci, lu, diag) = (&self.row_ptr, &self.col_idx, &mut self.lu, &self.diag);
+        let mut pos = vec![usize::MAX; self.n];
+        for i in 0..self.n {
+            for k in rp[i]..rp[i + 1] {
+                pos[ci[k]] = k;
+            }
+            for p in rp[i]..diag[i] {
+                let k = ci[p];
+                let l = lu[p] / lu[diag[k]];
+                lu[p] = l;
+                for q in diag[k] + 1..rp[k + 1] {
+                    let t = pos[ci[q]];
+                    if t != usize::MAX {
+                        lu[t] -= l * lu[q];
+                    }
+                }
+            }
+            for k in rp[i]..rp[i + 1] {
+                pos[ci[k]] = usize::MAX;
+            }
+            let d = lu[diag[i]];
+            if d == 0.0 || !d.is_finite() {
+                return Err(IgaError::Factorization {
+                    what: "ILU(0)",
+                    detail: format!("pivot {d} in row {i}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Preconditioner for Ilu0 {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        let (rp, ci, lu, diag) = (&self.row_ptr, &self.col_idx, &self.lu, &self.diag);
+        for i in 0..self.n {
+            let mut s = r[i];
+            for k in rp[i]..diag[i] {
+                s -= lu[k] * z[ci[k]];
+            }
+            z[i] = s;
+        }
+        for i in (0..self.n).rev() {
+            let mut s = z[i];
+            for k in diag[i] + 1..rp[i + 1] {
+                s -= lu[k] * z[ci[k]];
+            }
+            z[i] = s / lu[diag[i]];
+        }
+    }
+}
+
+/// Parameters of [`Gmres`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GmresParams {
+    /// Krylov vectors per cycle, m.
+    pub restart: usize,
+    /// Stop when ‖b − A x‖ ≤ rtol ‖b‖ + atol.
+    pub rtol: f64,
+    /// Absolute tolerance (default 0).
+    pub atol: f64,
+    /// Total iterations (matrix–vector products) allowed.
+    pub max_iter: usize,
+}
+
+impl Default for GmresParams {
+    fn default() -> Self {
+        Self {
+            restart: 50,
+            rtol: 1e-8,
+            atol: 0.0,
+            max_iter: 2000,
+        }
+    }
+}
+
+/// What a solve did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GmresInfo {
+    /// Iterations (preconditioned matrix–vector products).
+    pub iterations: usize,
+    /// Restart cycles begun.
+    pub cycles: usize,
+    /// True relative residual ‖b − A x‖/‖b‖ at exit.
+    pub residual: f64,
+}
+
+/// Restarted, right-preconditioned GMRES with its workspace (kept between solves).
+#[derive(Clone, Debug)]
+pub struct Gmres {
+    params: GmresParams,
+    v: Vec<Vec<f64>>,
+    z: Vec<Vec<f64>>,
+    w: Vec<f64>,
+    h: Vec<f64>,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.par_chunks(8192)
+        .zip(b.par_chunks(8192))
+        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
+        .sum()
+}
+
+impl Gmres {
+    /// A solver with `params`.
+    pub fn new(params: GmresParams) -> Self {
+        Self {
+            params,
+            v: Vec::new(),
+            z: Vec::new(),
+            w: Vec::new(),
+            h: Vec::new(),
+        }
+    }
+
+    /// Solves A x = b from the initial guess in `x`.
+    ///
+    /// # Errors
+    /// [`IgaError::NoConvergence`] with the true residual if `max_iter` is reached (x then
+    /// holds the last iterate); also if a non-finite residual appears.
+    ///
+    /// # Panics
+    /// If the lengths of `b`, `x` and the operator differ.
+    pub fn solve(
+        &mut self,
+        a: &impl LinearOperator,
+        m: &impl Preconditioner,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> Result<GmresInfo, IgaError> {
+        let n = a.nrows();
+        assert!(b.len() == n && x.len() == n, "vector lengths");
+        let p = self.params;
+        let mk = p.restart.max(1);
+        self.v.resize_with(mk + 1, Vec::new);
+        self.z.resize_with(mk, Vec::new);
+        for v in self.v.iter_mut().chain(self.z.iter_mut()) {
+            v.resize(n, 0.0);
+        }
+        self.w.resize(n, 0.0);
+        self.h.resize((mk + 1) * mk, 0.0);
+        let bnorm = dot(b, b).sqrt();
+        let target = p.rtol * bnorm + p.atol;
+        let rel = |r: f64| if bnorm > 0.0 { r / bnorm } else { r };
+        let (mut it, mut cycles) = (0, 0);
+        let (mut cs, mut sn, mut g) = (vec![0.0; mk], vec![0.0; mk], vec![0.0; mk + 1]);
+        loop {
+            a.apply(x, &mut self.w);
+            let v0 = &mut self.v[0];
+            v0.par_iter_mut()
+                .zip(b.par_iter().zip(&self.w))
+                .for_each(|(v, (b, w))| *v = b - w);
+            let beta = dot(v0, v0).sqrt();
+            if !beta.is_finite() {
+                return Err(IgaError::NoConvergence {
+                    method: "GMRES",
+                    iterations: it,
+                    residual: beta,
+                    target: p.rtol,
+                });
+            }
+            if beta <= target {
+                return Ok(GmresInfo {
+                    iterations: it,
+                    cycles,
+                    residual: rel(beta),
+                });
+            }
+            if it >= p.max_iter {
+                return Err(IgaError::NoConvergence {
+                    method: "GMRES",
+                    iterations: it,
+                    residual: rel(beta),
+                    target: p.rtol,
+                });
+            }
+            cycles += 1;
+            v0.par_iter_mut().for_each(|e| *e /= beta);
+            g.iter_mut().for_each(|e| *e = 0.0);
+            g[0] = beta;
+            let h = &mut self.h;
+            let hix = |i: usize, j: usize| i * mk + j;
+            let mut k = 0;
+            while k < mk && it < p.max_iter {
+                m.apply(&self.v[k], &mut self.z[k]);
+                a.apply(&self.z[k], &mut self.w);
+                for j in 0..=k {
+                    let hj = dot(&self.w, &self.v[j]);
+                    h[hix(j, k)] = hj;
+                    let vj = &self.v[j];
+                    self.w
+                        .par_iter_mut()
+                        .zip(vj)
+                        .for_each(|(w, v)| *w -= hj * v);
+                }
+                let hn = dot(&self.w, &self.w).sqrt();
+                h[hix(k + 1, k)] = hn;
+                if hn > 0.0 {
+                    let (w, vk1) = (&self.w, &mut self.v[k + 1]);
+                    vk1.par_iter_mut().zip(w).for_each(|(v, w)| *v = w / hn);
+                }
+                for j in 0..k {
+                    let (a0, a1) = (h[hix(j, k)], h[hix(j + 1, k)]);
+                    h[hix(j, k)] = cs[j] * a0 + sn[j] * a1;
+                    h[hix(j + 1, k)] = -sn[j] * a0 + cs[j] * a1;
+                }
+                let r = h[hix(k, k)].hypot(hn);
+                cs[k] = h[hix(k, k)] / r;
+                sn[k] = hn / r;
+                h[hix(k, k)] = r;
+                h[hix(k + 1, k)] = 0.0;
+                g[k + 1] = -sn[k] * g[k];
+                g[k] *= cs[k];
+                k += 1;
+                it += 1;
+                if g[k].abs() <= target || hn == 0.0 {
+                    break;
+                }
+            }
+            // y = H⁻¹ g (upper triangular), x += Z y.
+            let mut y = vec![0.0; k];
+            for i in (0..k).rev() {
+                let mut s = g[i];
+                for j in i + 1..k {
+                    s -= h[hix(i, j)] * y[j];
+                }
+                y[i] = s / h[hix(i, i)];
+            }
+            let z = &self.z;
+            x.par_chunks_mut(8192).enumerate().for_each(|(c, chunk)| {
+                let o = c * 8192;
+                for (j, yj) in y.iter().enumerate() {
+                    let zj = &z[j][o..o + chunk.len()];
+                    for (xi, zi) in chunk.iter_mut().zip(zj) {
+                        *xi += yj * zi;
+                    }
+                }
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::assembly::{Assembler, Mode, apply_dirichlet, kernels};
+    use crate::multipatch::ogrid_cylinder;
+    use crate::solve::SparseLu;
+
+    /// Convection-dominated flow along a pipe: b = U (1 − r²) e_z + swirl, Péclet U L/κ = 100.
+    fn system() -> (SparseMatrix, Vec<f64>) {
+        let mp = ogrid_cylinder(1.0, 2.0, 0.45, None).refined(2, 4).unwrap();
+        let asm = Assembler::new(&mp, 1);
+        let k = kernels::ConvectionDiffusion {
+            kappa: 0.02,
+            velocity: |x: [f64; 3]| {
+                let r2 = x[0] * x[0] + x[1] * x[1];
+                [-0.3 * x[1], 0.3 * x[0], 1.0 - r2]
+            },
+            f: |x: [f64; 3]| 1.0 + x[0],
+        };
+        let mut a = asm.matrix();
+        let mut b = vec![0.0; asm.num_dofs()];
+        asm.assemble(&mp, &k, Some(&mut a), Some(&mut b), Mode::Parallel)
+            .unwrap();
+        let dofs = mp.boundary_nodes("inlet").unwrap();
+        let vals = vec![0.0; dofs.len()];
+        apply_dirichlet(&mut a, &mut b, &dofs, &vals);
+        (a, b)
+    }
+
+    fn residual(a: &SparseMatrix, b: &[f64], x: &[f64]) -> f64 {
+        let mut y = vec![0.0; b.len()];
+        a.mul_vec(x, &mut y);
+        let r: f64 = y
+            .iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        r / b.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    #[test]
+    fn gmres_with_ilu0_matches_the_direct_solve() {
+        let (a, b) = system();
+        let mut direct = b.clone();
+        SparseLu::new(&a).unwrap().solve_in_place(&mut direct);
+        let csr = CsrMatrix::from_csc(&a);
+        let ilu = Ilu0::new(&csr).unwrap();
+        let mut gm = Gmres::new(GmresParams {
+            restart: 30,
+            rtol: 1e-10,
+            ..Default::default()
+        });
+        let mut x = vec![0.0; b.len()];
+        let info = gm.solve(&csr, &ilu, &b, &mut x).unwrap();
+        assert!(info.residual <= 1e-10, "{info:?}");
+        assert!(
+            (residual(&a, &b, &x) - info.residual).abs() < 1e-13,
+            "reported residual is the true one"
+        );
+        let scale = direct.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let err = x
+            .iter()
+            .zip(&direct)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-7 * scale, "{err} against {scale}");
+        // ILU(0) needs far fewer iterations than Jacobi or nothing.
+        let mut x2 = vec![0.0; b.len()];
+        let jac = gm
+            .solve(&csr, &Jacobi::new(&csr).unwrap(), &b, &mut x2)
+            .unwrap();
+        assert!(jac.iterations > 2 * info.iterations, "{jac:?} vs {info:?}");
+        // Restarts with a warm start converge immediately.
+        let again = gm.solve(&csr, &ilu, &b, &mut x).unwrap();
+        assert_eq!(again.iterations, 0);
+    }
+
+    #[test]
+    fn refactorization_and_refresh_follow_new_values() {
+        let (mut a, _) = system();
+        let mut csr = CsrMatrix::from_csc(&a);
+        let mut ilu = Ilu0::new(&csr).unwrap();
+        a.values_mut()
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, v)| *v *= 1.0 + 0.1 * ((k % 7) as f64));
+        csr.refresh(&a);
+        ilu.refactor(&csr).unwrap();
+        let fresh = Ilu0::new(&CsrMatrix::from_csc(&a)).unwrap();
+        assert_eq!(ilu.lu, fresh.lu);
+        let x: Vec<f64> = (0..a.nrows()).map(|i| (i as f64).sin()).collect();
+        let (mut y1, mut y2) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        csr.apply(&x, &mut y1);
+        a.mul_vec(&x, &mut y2);
+        let d = y1
+            .iter()
+            .zip(&y2)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(d < 1e-12, "{d}");
+    }
+
+    #[test]
+    fn exhausted_iterations_are_an_error_with_the_true_residual() {
+        let (a, b) = system();
+        let csr = CsrMatrix::from_csc(&a);
+        let mut gm = Gmres::new(GmresParams {
+            restart: 5,
+            max_iter: 7,
+            ..Default::default()
+        });
+        let mut x = vec![0.0; b.len()];
+        match gm.solve(&csr, &Identity, &b, &mut x) {
+            Err(IgaError::NoConvergence {
+                iterations,
+                residual: r,
+                ..
+            }) => {
+                assert_eq!(iterations, 7);
+                assert!((r - residual(&a, &b, &x)).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
