@@ -14,6 +14,7 @@
 //! | [`surface`] | tensor-product NURBS surfaces, exact cylinders and tori |
 //! | [`volume`] | trivariate NURBS volumes with Jacobians, h- and p-refinement, the exact thick-walled tube |
 //! | [`assembly`] | elements, basis and geometry at quadrature points, kernels, parallel assembly, Dirichlet conditions |
+//! | [`locate`] | physical point → (patch, ξ) in a deformed volume: spatial grid + Newton |
 //! | [`multipatch`] | patches joined C⁰, global numbering, named boundaries, O-grid tube and cylinder |
 //!
 //! ## Example
@@ -37,6 +38,7 @@ pub mod basis;
 pub mod curve;
 pub mod knots;
 pub mod krylov;
+pub mod locate;
 pub mod multipatch;
 pub mod quadrature;
 pub mod solve;
