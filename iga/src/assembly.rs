@@ -11,8 +11,9 @@
 //!   [`Kernel::element`] with the evaluated element, and scatters the result.
 //! - [`Assembler`]: the sparsity pattern (a degree of freedom couples with every one whose
 //!   support meets its own), computed once; serial assembly in element order, and parallel
-//!   assembly with rayon over element colours (no two elements of one colour share a degree of
-//!   freedom, so each thread adds into disjoint entries without locks).
+//!   assembly with rayon over coloured blocks of elements (a block is a run of elements along u;
+//!   no two blocks of one colour share a degree of freedom, so each thread adds into disjoint
+//!   entries without locks, and walks neighbouring elements as the serial order does).
 //! - [`apply_dirichlet`] (elimination with lifting) and [`project_boundary`] (L²-projected
 //!   boundary data).
 //!
@@ -111,6 +112,8 @@ pub struct ElementEval {
     dx: Vec<f64>,
     val: Vec<f64>,
     grad: Vec<[f64; 3]>,
+    /// Gradients by component: gsoa[q 3 n + c n + a].
+    gsoa: Vec<f64>,
     element: Option<Element>,
     face_dir: Option<usize>,
 }
@@ -143,6 +146,7 @@ impl ElementEval {
             dx: vec![0.0; nq],
             val: vec![0.0; nq * nloc],
             grad: vec![[0.0; 3]; nq * nloc],
+            gsoa: vec![0.0; nq * 3 * nloc],
             element: None,
             face_dir: None,
         }
@@ -323,11 +327,15 @@ impl ElementEval {
                         });
                     }
                     if !singular {
-                        for g in grad.iter_mut() {
+                        let soa = &mut self.gsoa[q * 3 * nloc..(q + 1) * 3 * nloc];
+                        for (a, g) in grad.iter_mut().enumerate() {
                             let dr = *g;
                             *g = std::array::from_fn(|c| {
                                 dr[0] * inv[0][c] + dr[1] * inv[1][c] + dr[2] * inv[2][c]
                             });
+                            for c in 0..3 {
+                                soa[c * nloc + a] = g[c];
+                            }
                         }
                     }
                     self.xi[q] = [self.q1[0][k0], self.q1[1][k1], self.q1[2][k2]];
@@ -401,6 +409,14 @@ impl ElementEval {
     /// the volume functions, valid where the face Jacobian is regular).
     pub fn gradients(&self, q: usize) -> &[[f64; 3]] {
         &self.grad[q * self.nloc..(q + 1) * self.nloc]
+    }
+
+    /// The same gradients by component: (∂ₓRₐ)ₐ, (∂ᵧRₐ)ₐ, (∂_zRₐ)ₐ (contiguous, for kernels
+    /// whose inner loops run over a).
+    pub fn gradients_by_component(&self, q: usize) -> [&[f64]; 3] {
+        let n = self.nloc;
+        let s = &self.gsoa[q * 3 * n..(q + 1) * 3 * n];
+        [&s[..n], &s[n..2 * n], &s[2 * n..]]
     }
 
     /// Σₐ Rₐ(x_q) c[nodes[a]·nc + comp]: a field with coefficients `c` at q.
@@ -549,8 +565,8 @@ struct Shared {
     matrix: *mut f64,
     vector: *mut f64,
 }
-// SAFETY: used only within one colour, whose elements share no degree of freedom, so the
-// entries each element writes (rows and columns among its own dofs) are disjoint.
+// SAFETY: used only within one colour, whose element blocks share no degree of freedom, so
+// the entries each block writes (rows and columns among its own dofs) are disjoint.
 unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
 
@@ -559,7 +575,7 @@ unsafe impl Sync for Shared {}
 pub enum Mode {
     /// One thread, elements in order.
     Serial,
-    /// rayon over the elements of each colour.
+    /// rayon over the element blocks of each colour.
     Parallel,
 }
 
@@ -568,7 +584,7 @@ pub enum Mode {
 #[derive(Debug)]
 pub struct Assembler {
     elements: Vec<Element>,
-    colors: Vec<Vec<usize>>,
+    colors: Vec<Vec<std::ops::Range<usize>>>,
     /// Per node, its sorted neighbour nodes (the node-level pattern).
     nbr_ptr: Vec<usize>,
     nbr: Vec<usize>,
@@ -646,12 +662,37 @@ impl Assembler {
         // SAFETY: columns are sorted and unique (sorted unique neighbours, contiguous
         // components), col_ptr is non-decreasing and ends at row_idx.len(), rows < n.
         let pattern = unsafe { SymbolicSparseColMat::new_unchecked(n, n, col_ptr, None, row_idx) };
-        // Greedy colouring: lowest colour not used by any element sharing a node.
+        // Blocks: runs of consecutive elements along u (same patch, same v and w spans), kept
+        // whole so each thread walks neighbouring elements (cache reuse as in serial order).
+        // Greedy colouring of the blocks: lowest colour not used by any block sharing a node.
+        let mut blocks: Vec<std::ops::Range<usize>> = Vec::new();
+        for (e, el) in elements.iter().enumerate() {
+            match blocks.last_mut() {
+                Some(b)
+                    if {
+                        let prev = &elements[b.end - 1];
+                        prev.patch == el.patch
+                            && prev.span[1] == el.span[1]
+                            && prev.span[2] == el.span[2]
+                    } =>
+                {
+                    b.end = e + 1
+                }
+                _ => blocks.push(e..e + 1),
+            }
+        }
         let mut used: Vec<Vec<u64>> = vec![Vec::new(); nn];
-        let mut colors: Vec<Vec<usize>> = Vec::new();
-        for (e, nodes) in el_nodes.iter().enumerate() {
+        let mut colors: Vec<Vec<std::ops::Range<usize>>> = Vec::new();
+        let mut nodes: Vec<usize> = Vec::new();
+        for block in blocks {
+            nodes.clear();
+            for e in block.clone() {
+                nodes.extend_from_slice(&el_nodes[e]);
+            }
+            nodes.sort_unstable();
+            nodes.dedup();
             let mut forbidden: Vec<u64> = Vec::new();
-            for &g in nodes {
+            for &g in &nodes {
                 for (w, bits) in used[g].iter().enumerate() {
                     if forbidden.len() <= w {
                         forbidden.resize(w + 1, 0);
@@ -666,7 +707,7 @@ impl Assembler {
             {
                 c += 1;
             }
-            for &g in nodes {
+            for &g in &nodes {
                 if used[g].len() <= c / 64 {
                     used[g].resize(c / 64 + 1, 0);
                 }
@@ -675,7 +716,7 @@ impl Assembler {
             if colors.len() <= c {
                 colors.resize(c + 1, Vec::new());
             }
-            colors[c].push(e);
+            colors[c].push(block);
         }
         Self {
             elements,
@@ -693,7 +734,7 @@ impl Assembler {
         &self.elements
     }
 
-    /// Number of element colours.
+    /// Number of colours of element blocks.
     pub fn num_colors(&self) -> usize {
         self.colors.len()
     }
@@ -782,10 +823,15 @@ impl Assembler {
             }
             Mode::Parallel => {
                 for color in &self.colors {
-                    color.par_iter().try_for_each_init(new_local, |local, &e| {
-                        // SAFETY: elements of one colour share no dof (see `Shared`).
-                        unsafe { self.one(mp, kernel, &self.elements[e], local, shared, want) }
-                    })?;
+                    color
+                        .par_iter()
+                        .try_for_each_init(new_local, |local, block| {
+                            for el in &self.elements[block.clone()] {
+                                // SAFETY: blocks of one colour share no dof (see `Shared`).
+                                unsafe { self.one(mp, kernel, el, local, shared, want)? };
+                            }
+                            Ok::<(), IgaError>(())
+                        })?;
                 }
             }
         }
@@ -1054,13 +1100,13 @@ pub mod kernels {
             let n = ev.num_local();
             for q in 0..ev.num_points() {
                 let dx = ev.dx(q);
-                let g = ev.gradients(q);
+                let [gx, gy, gz] = ev.gradients_by_component(q);
                 if let Some(ke) = ke.as_deref_mut() {
                     for a in 0..n {
-                        let ga = [g[a][0] * dx, g[a][1] * dx, g[a][2] * dx];
+                        let (ax, ay, az) = (gx[a] * dx, gy[a] * dx, gz[a] * dx);
                         let row = &mut ke[a * n..(a + 1) * n];
-                        for (kb, gb) in row.iter_mut().zip(g) {
-                            *kb += ga[0] * gb[0] + ga[1] * gb[1] + ga[2] * gb[2];
+                        for b in 0..n {
+                            row[b] += ax * gx[b] + ay * gy[b] + az * gz[b];
                         }
                     }
                 }
@@ -1307,7 +1353,7 @@ mod tests {
             .unwrap();
         // Scalar Laplacian with a source.
         let asm = Assembler::new(&mp, 1);
-        assert!(asm.num_colors() >= 27, "{} colours", asm.num_colors());
+        assert!(asm.num_colors() >= 9, "{} colours", asm.num_colors());
         let k = kernels::Laplace {
             f: |x: [f64; 3]| x[0].sin() + x[2],
         };

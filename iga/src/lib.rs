@@ -1,23 +1,56 @@
 //! # iga: the spline and assembly core shared by the three solvers
 //!
-//! Knots → bases → geometry → quadrature → assembly → solve, knowing nothing of processes or
-//! protocol. Its own issue (the spline core) fills it layer by layer; what is here:
+//! Every solver in valsalva is isogeometric: geometry and unknowns live in the same NURBS
+//! spaces. This crate is that space, layered knots → basis → geometry → quadrature → assembly →
+//! solve → output, and knows nothing of processes or protocol.
 //!
-//! | module | what it holds |
-//! |---|---|
-//! | [`knots`] | validated open knot vectors, span search, multiplicities |
-//! | [`basis`] | B-spline basis functions and their derivatives, evaluated into caller buffers |
-//! | [`curve`] | NURBS curves, exact circles, knot insertion, degree elevation |
-//! | [`quadrature`] | Gauss–Legendre rules on [−1, 1] and on elements |
-//! | [`krylov`] | restarted right-preconditioned GMRES, ILU(0) and Jacobi preconditioners |
-//! | [`solve`] | sparse Cholesky and LU with the symbolic analysis reused |
-//! | [`surface`] | tensor-product NURBS surfaces, exact cylinders and tori |
-//! | [`volume`] | trivariate NURBS volumes with Jacobians, h- and p-refinement, the exact thick-walled tube |
-//! | [`assembly`] | elements, basis and geometry at quadrature points, kernels, parallel assembly, Dirichlet conditions |
-//! | [`locate`] | physical point → (patch, ξ) in a deformed volume: spatial grid + Newton |
-//! | [`multipatch`] | patches joined C⁰, global numbering, named boundaries, O-grid tube and cylinder |
+//! | layer | module | what it holds |
+//! |---|---|---|
+//! | knots | [`knots`] | validated open knot vectors, span search; the crate's one error type [`IgaError`] |
+//! | basis | [`basis`] | B-spline functions and derivatives (any order) evaluated into caller buffers |
+//! | geometry | [`curve`], [`surface`], [`volume`] | NURBS curves, surfaces, volumes; exact circles, cylinders, tori, tubes; knot insertion, degree elevation, subdivision |
+//! | domains | [`multipatch`] | patches joined C⁰ across checked interfaces, global numbering, named boundaries and regions, O-grid cylinder (with wall), ring tube, box |
+//! | quadrature | [`quadrature`] | Gauss–Legendre rules |
+//! | assembly | [`assembly`] | elements, basis and geometry at quadrature points (volume and face), the [`assembly::Kernel`] trait, pattern once, serial and coloured-parallel assembly, Dirichlet elimination, L²-projected boundary data, error norms, example kernels |
+//! | solve | [`solve`], [`krylov`] | sparse Cholesky/LU with reused symbolic analysis; restarted right-preconditioned GMRES with ILU(0)/Jacobi, Params/Info/Error |
+//! | search | [`locate`] | physical point → (patch, ξ) in a deformed volume |
+//! | output | [`output`] | fields sampled on a tessellation of each element, HDF5 + XDMF for ParaView |
 //!
-//! ## Example
+//! ## Conventions
+//! - Control points are stored u fastest, then v, then w. Global index g of a control point is
+//!   the scalar degree of freedom; a field with n_c components has unknown g·n_c + c.
+//! - Local matrices are row-major over local dofs a·n_c + c (a the element's local function,
+//!   u fastest). Hot paths write into buffers owned by workspaces ([`basis::BasisEval`],
+//!   [`assembly::ElementEval`], [`volume::VolumeEval`]) and never allocate per point.
+//! - A [`multipatch::Multipatch`] can be deformed (new control points, same numbering); the
+//!   [`assembly::Assembler`] built once for its pattern serves every configuration.
+//!
+//! ## Worked example: Poisson's problem on an O-grid cylinder
+//! Find u ∈ Vₕ with u = g on ∂Ω such that ∫ ∇u·∇v dx = ∫ f v dx for every v ∈ Vₕ vanishing on
+//! ∂Ω. Here u = 1 + x − 2z is linear, which the isoparametric space contains, so the discrete
+//! solution reproduces it up to the quadrature error of the rational integrands.
+//! ```
+//! use iga::assembly::{apply_dirichlet, kernels, project_boundary, Assembler, Mode};
+//! use iga::multipatch::ogrid_cylinder;
+//! use iga::solve::Cholesky;
+//!
+//! // Five patches (core square + four rings), quadratic, 2 × 2 × 2 elements per patch.
+//! let mp = ogrid_cylinder(1.0, 2.0, 0.45, None).refined(2, 2)?;
+//! let asm = Assembler::new(&mp, 1); // pattern and element colouring, once
+//! let mut a = asm.matrix();
+//! let mut b = vec![0.0; asm.num_dofs()];
+//! asm.assemble(&mp, &kernels::Laplace { f: |_x| 0.0 }, Some(&mut a), Some(&mut b), Mode::Parallel)?;
+//! let g = |x: [f64; 3]| 1.0 + x[0] - 2.0 * x[2];
+//! let (dofs, values) = project_boundary(&mp, &["inlet", "outlet", "lumen"], 1, |x| vec![g(x)])?;
+//! apply_dirichlet(&mut a, &mut b, &dofs, &values);
+//! Cholesky::new(&a)?.solve_in_place(&mut b);
+//! let (x, _) = mp.global_points();
+//! let worst = b.iter().zip(&x).map(|(u, p)| (u - g(*p)).abs()).fold(0.0, f64::max);
+//! assert!(worst < 1e-3, "{worst}");
+//! # Ok::<(), iga::IgaError>(())
+//! ```
+//!
+//! ## Basis functions
 //! ```
 //! use iga::knots::KnotVector;
 //! use iga::basis::BasisEval;
@@ -40,6 +73,7 @@ pub mod knots;
 pub mod krylov;
 pub mod locate;
 pub mod multipatch;
+pub mod output;
 pub mod quadrature;
 pub mod solve;
 pub mod surface;

@@ -228,10 +228,10 @@ impl Locator {
         hint: Option<Location>,
         ws: &mut [VolumeEval],
     ) -> Location {
-        if let Some(Location::Inside { patch, xi }) = hint {
-            if let Some(xi) = self.newton(patch, xi, x, &mut ws[patch]) {
-                return Location::Inside { patch, xi };
-            }
+        if let Some(Location::Inside { patch, xi }) = hint
+            && let Some(xi) = self.newton(patch, xi, x, &mut ws[patch])
+        {
+            return Location::Inside { patch, xi };
         }
         let mut c = [0usize; 3];
         for d in 0..3 {

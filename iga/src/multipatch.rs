@@ -414,6 +414,30 @@ impl Multipatch {
     }
 }
 
+/// The box [lo, hi] as one trilinear patch (refine with [`Multipatch::refined`]); boundaries
+/// `x0, x1, y0, y1, z0, z1` (the faces at the low and high end of each axis).
+pub fn block(lo: [f64; 3], hi: [f64; 3]) -> Multipatch {
+    let lin = KnotVector::uniform(1, 1);
+    let mut pts = Vec::with_capacity(8);
+    for z in [lo[2], hi[2]] {
+        for y in [lo[1], hi[1]] {
+            for x in [lo[0], hi[0]] {
+                pts.push([x, y, z]);
+            }
+        }
+    }
+    let v =
+        NurbsVolume::new([lin.clone(), lin.clone(), lin], pts, vec![1.0; 8]).expect("valid box");
+    let mut bnd = BTreeMap::new();
+    for f in Face::ALL {
+        bnd.insert(
+            format!("{}{}", ["x", "y", "z"][f.dir], u8::from(f.upper)),
+            vec![PatchFace { patch: 0, face: f }],
+        );
+    }
+    Multipatch::new(vec![v], Vec::new(), bnd, 1e-12).expect("a box has no interfaces")
+}
+
 /// A quadratic 90° arc about the origin from angle `a0` to `a0 + π/2` at radius `r`: three
 /// control points and weights (1, √2/2, 1).
 fn arc(r: f64, a0: f64) -> [([f64; 2], f64); 3] {

@@ -81,6 +81,21 @@ impl<const D: usize> NurbsSurface<D> {
         Self::new(a.knots().clone(), b.knots().clone(), pts, ws)
     }
 
+    /// The knot vectors in u and v.
+    pub fn knot_vectors(&self) -> (&KnotVector, &KnotVector) {
+        (&self.ku, &self.kv)
+    }
+
+    /// The control points (u fastest).
+    pub fn points(&self) -> &[[f64; D]] {
+        &self.points
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
     /// A workspace for `derivs` derivatives in each direction.
     pub fn workspace(&self, derivs: usize) -> SurfaceEval {
         SurfaceEval {
@@ -112,6 +127,82 @@ impl<const D: usize> NurbsSurface<D> {
         }
         x.map(|c| c / w)
     }
+}
+
+/// A surface point with its first and second derivatives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePoint<const D: usize> {
+    /// S.
+    pub x: [f64; D],
+    /// ∂S/∂u, ∂S/∂v.
+    pub d1: [[f64; D]; 2],
+    /// ∂²S/∂u², ∂²S/∂u∂v, ∂²S/∂v².
+    pub d2: [[f64; D]; 3],
+}
+
+impl<const D: usize> NurbsSurface<D> {
+    /// S and its derivatives to second order at (u, v), by the quotient rule on the homogeneous
+    /// map A/W: S_u = (A_u − W_u S)/W, S_uv = (A_uv − W_u S_v − W_v S_u − W_uv S)/W,
+    /// S_uu = (A_uu − 2 W_u S_u − W_uu S)/W. The workspace needs `derivs` ≥ 2.
+    ///
+    /// # Panics
+    /// If the workspace was made for fewer than two derivatives.
+    pub fn derivatives_with(&self, u: f64, v: f64, e: &mut SurfaceEval) -> SurfacePoint<D> {
+        let (pu, pv) = (self.ku.degree(), self.kv.degree());
+        let su = e.u.eval(&self.ku, u);
+        let sv = e.v.eval(&self.kv, v);
+        let nu = self.ku.num_basis();
+        let du: [&[f64]; 3] = [e.u.derivative(0), e.u.derivative(1), e.u.derivative(2)];
+        let dv: [&[f64]; 3] = [e.v.derivative(0), e.v.derivative(1), e.v.derivative(2)];
+        // Homogeneous derivatives indexed (i, j) = ∂ᵤⁱ ∂ᵥʲ for i + j ≤ 2.
+        let orders = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+        let mut a = [[0.0; D]; 6];
+        let mut w = [0.0; 6];
+        for b in 0..=pv {
+            let j = sv - pv + b;
+            for c in 0..=pu {
+                let i = su - pu + c;
+                let k = i + nu * j;
+                let wt = self.weights[k];
+                for (o, &(oi, oj)) in orders.iter().enumerate() {
+                    let f = du[oi][c] * dv[oj][b] * wt;
+                    w[o] += f;
+                    for d in 0..D {
+                        a[o][d] += f * self.points[k][d];
+                    }
+                }
+            }
+        }
+        let x: [f64; D] = std::array::from_fn(|d| a[0][d] / w[0]);
+        let xu: [f64; D] = std::array::from_fn(|d| (a[1][d] - w[1] * x[d]) / w[0]);
+        let xv: [f64; D] = std::array::from_fn(|d| (a[2][d] - w[2] * x[d]) / w[0]);
+        let xuu: [f64; D] =
+            std::array::from_fn(|d| (a[3][d] - 2.0 * w[1] * xu[d] - w[3] * x[d]) / w[0]);
+        let xuv: [f64; D] =
+            std::array::from_fn(|d| (a[4][d] - w[1] * xv[d] - w[2] * xu[d] - w[4] * x[d]) / w[0]);
+        let xvv: [f64; D] =
+            std::array::from_fn(|d| (a[5][d] - 2.0 * w[2] * xv[d] - w[5] * x[d]) / w[0]);
+        SurfacePoint {
+            x,
+            d1: [xu, xv],
+            d2: [xuu, xuv, xvv],
+        }
+    }
+}
+
+/// The sphere of radius `r` about the origin: a quadratic NURBS semicircle (south to north
+/// pole, in the xz-plane) revolved by a quadratic NURBS circle; u along the meridian, v around.
+/// The poles are degenerate edges (all their control points coincide).
+pub fn sphere(r: f64) -> NurbsSurface<3> {
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let half = NurbsCurve::new(
+        KnotVector::new(2, vec![0.0, 0.0, 0.0, 0.5, 0.5, 1.0, 1.0, 1.0]).expect("valid"),
+        vec![[0.0, -r], [r, -r], [r, 0.0], [r, r], [0.0, r]],
+        vec![1.0, h, 1.0, h, 1.0],
+    )
+    .expect("valid");
+    NurbsSurface::tensor(&half, &circle(1.0), |p, q| [p[0] * q[0], p[0] * q[1], p[1]])
+        .expect("valid")
 }
 
 /// The full torus with major radius `big` (centre circle in the xy-plane) and minor radius
@@ -162,6 +253,76 @@ mod tests {
             assert!((z - 5.0 * v).abs() < 1e-13);
         }
         assert!(worst < 1e-13, "radius error {worst}");
+    }
+
+    #[test]
+    fn quadratic_nurbs_sphere_is_exact() {
+        let s = sphere(2.5);
+        let mut e = s.workspace(0);
+        let mut worst: f64 = 0.0;
+        for (u, v) in samples() {
+            let [x, y, z] = s.point_with(u, v, &mut e);
+            worst = worst.max(((x * x + y * y + z * z).sqrt() - 2.5).abs());
+        }
+        assert!(worst < 1e-13 * 2.5, "radius error {worst}");
+    }
+
+    #[test]
+    fn surface_derivatives_match_finite_differences() {
+        // A perturbed torus: a generic rational surface.
+        let t = torus(3.0, 1.2);
+        let pts: Vec<[f64; 3]> = t
+            .points()
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                [
+                    p[0] + 0.1 * (i as f64).sin(),
+                    p[1],
+                    p[2] + 0.05 * (i as f64 * 0.7).cos(),
+                ]
+            })
+            .collect();
+        let ws: Vec<f64> = t
+            .weights()
+            .iter()
+            .enumerate()
+            .map(|(i, w)| w * (1.0 + 0.3 * (i as f64 * 1.1).sin().abs()))
+            .collect();
+        let (ku, kv) = t.knot_vectors();
+        let s = NurbsSurface::new(ku.clone(), kv.clone(), pts, ws).unwrap();
+        let mut e = s.workspace(2);
+        let h = 1e-5;
+        for (u, v) in samples().take(300) {
+            // Stay inside the spans (the surface is only C¹ across the knots at quarters).
+            let inside = |t: f64| {
+                let f = (t * 4.0).fract();
+                (0.01..0.99).contains(&f)
+            };
+            if !inside(u) || !inside(v) {
+                continue;
+            }
+            let d = s.derivatives_with(u, v, &mut e);
+            let at = |du: f64, dv: f64, e: &mut SurfaceEval| s.derivatives_with(u + du, v + dv, e);
+            let (pu, mu) = (at(h, 0.0, &mut e), at(-h, 0.0, &mut e));
+            let (pv, mv) = (at(0.0, h, &mut e), at(0.0, -h, &mut e));
+            for c in 0..3 {
+                let checks = [
+                    (d.d1[0][c], (pu.x[c] - mu.x[c]) / (2.0 * h)),
+                    (d.d1[1][c], (pv.x[c] - mv.x[c]) / (2.0 * h)),
+                    (d.d2[0][c], (pu.d1[0][c] - mu.d1[0][c]) / (2.0 * h)),
+                    (d.d2[1][c], (pv.d1[0][c] - mv.d1[0][c]) / (2.0 * h)),
+                    (d.d2[1][c], (pu.d1[1][c] - mu.d1[1][c]) / (2.0 * h)),
+                    (d.d2[2][c], (pv.d1[1][c] - mv.d1[1][c]) / (2.0 * h)),
+                ];
+                for (k, (exact, fd)) in checks.iter().enumerate() {
+                    assert!(
+                        (exact - fd).abs() <= 1e-6 * (1.0 + exact.abs()),
+                        "check {k} comp {c} at ({u}, {v}): {exact} vs {fd}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,458 @@
+//! Output for ParaView: spline fields sampled on a tessellation of every element (n × n × n
+//! sub-hexahedra per volume element, n × n quadrilaterals per surface element), written as HDF5
+//! datasets with an XDMF 3 index (a temporal collection; a moving geometry gets one dataset per
+//! step, since ParaView's XDMF3 reader ignores hyperslabs).
+//!
+//! The tessellation stores, per sample point, the non-zero rational basis values Rₐ(ξ) and the
+//! global indices a, so that sampling a field with coefficients c is one sparse product
+//! Σₐ Rₐ c_a. The basis does not depend on the control points, so a deformed geometry is
+//! sampled the same way from the deformed control points (or reference + displacement).
+//!
+//! Files: `<stem>.h5` holds `/mesh/topology` (cells × 8 or 4, 0-based), `/mesh/geometry`
+//! (points × 3, reference), `/geometry/<step>` (moved points) and `/fields/<name>/<step>`;
+//! `<stem>.xdmf` is rewritten (to a temporary file, then renamed) after every step, and the HDF5
+//! file flushed, so a run that stops keeps every step written so far.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::basis::BasisEval;
+use crate::knots::{IgaError, KnotVector};
+use crate::multipatch::{Multipatch, local_index};
+use crate::surface::NurbsSurface;
+
+/// Cell type of a tessellation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellKind {
+    /// 8-node hexahedra (VTK/XDMF node order).
+    Hexahedron,
+    /// 4-node quadrilaterals.
+    Quadrilateral,
+}
+
+impl CellKind {
+    fn nodes(self) -> usize {
+        match self {
+            Self::Hexahedron => 8,
+            Self::Quadrilateral => 4,
+        }
+    }
+
+    fn xdmf(self) -> &'static str {
+        match self {
+            Self::Hexahedron => "Hexahedron",
+            Self::Quadrilateral => "Quadrilateral",
+        }
+    }
+}
+
+/// Sample points of a spline space with their basis rows, and the cells joining them.
+#[derive(Clone, Debug)]
+pub struct Tessellation {
+    kind: CellKind,
+    row_ptr: Vec<usize>,
+    nodes: Vec<u32>,
+    values: Vec<f64>,
+    cells: Vec<i64>,
+}
+
+/// Parameter values of a direction: every knot span cut into `n` equal parts.
+fn params(kv: &KnotVector, n: usize) -> Vec<f64> {
+    let mut t = Vec::new();
+    for (_, a, b) in kv.elements() {
+        for k in 0..n {
+            t.push(a + (b - a) * k as f64 / n as f64);
+        }
+    }
+    t.push(kv.domain().1);
+    t
+}
+
+/// Basis values of every function at every parameter, as (first index, values).
+fn rows_1d(kv: &KnotVector, t: &[f64]) -> Vec<(usize, Vec<f64>)> {
+    let mut e = BasisEval::new(kv, 0);
+    let p = kv.degree();
+    t.iter()
+        .map(|&u| {
+            let s = e.eval(kv, u);
+            (s - p, e.derivative(0).to_vec())
+        })
+        .collect()
+}
+
+impl Tessellation {
+    /// Every element of every patch of `mp` cut into n³ sub-hexahedra (points are shared
+    /// within a patch, repeated across patch interfaces).
+    ///
+    /// # Panics
+    /// If `n` is 0.
+    pub fn volume(mp: &Multipatch, n: usize) -> Self {
+        assert!(n > 0, "at least one subdivision");
+        let mut t = Self {
+            kind: CellKind::Hexahedron,
+            row_ptr: vec![0],
+            nodes: Vec::new(),
+            values: Vec::new(),
+            cells: Vec::new(),
+        };
+        for (pi, p) in mp.patches().iter().enumerate() {
+            let nb = p.num_basis();
+            let g = mp.global(pi);
+            let par: Vec<Vec<f64>> = (0..3).map(|d| params(&p.knots()[d], n)).collect();
+            let rows: Vec<_> = (0..3).map(|d| rows_1d(&p.knots()[d], &par[d])).collect();
+            let first = (t.row_ptr.len() - 1) as i64;
+            let m = [par[0].len(), par[1].len(), par[2].len()];
+            for (s2, r2) in &rows[2] {
+                for (s1, r1) in &rows[1] {
+                    for (s0, r0) in &rows[0] {
+                        let (mut num, mut w) = (Vec::new(), 0.0);
+                        for (c, b2) in r2.iter().enumerate() {
+                            for (bq, b1) in r1.iter().enumerate() {
+                                for (a, b0) in r0.iter().enumerate() {
+                                    let i = local_index([s0 + a, s1 + bq, s2 + c], nb);
+                                    let v = b0 * b1 * b2 * p.weights()[i];
+                                    if v != 0.0 {
+                                        num.push((g[i], v));
+                                        w += v;
+                                    }
+                                }
+                            }
+                        }
+                        for (node, v) in num {
+                            t.nodes.push(node as u32);
+                            t.values.push(v / w);
+                        }
+                        t.row_ptr.push(t.nodes.len());
+                    }
+                }
+            }
+            let id = |i: usize, j: usize, k: usize| first + (i + m[0] * (j + m[1] * k)) as i64;
+            for k in 0..m[2] - 1 {
+                for j in 0..m[1] - 1 {
+                    for i in 0..m[0] - 1 {
+                        t.cells.extend_from_slice(&[
+                            id(i, j, k),
+                            id(i + 1, j, k),
+                            id(i + 1, j + 1, k),
+                            id(i, j + 1, k),
+                            id(i, j, k + 1),
+                            id(i + 1, j, k + 1),
+                            id(i + 1, j + 1, k + 1),
+                            id(i, j + 1, k + 1),
+                        ]);
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    /// Every element of every surface patch cut into n² quadrilaterals; `numbering[p][i]` is
+    /// the global index of control point i of patch p.
+    ///
+    /// # Panics
+    /// If `n` is 0 or a numbering does not fit its patch.
+    pub fn surface(patches: &[NurbsSurface<3>], numbering: &[Vec<usize>], n: usize) -> Self {
+        assert!(n > 0, "at least one subdivision");
+        let mut t = Self {
+            kind: CellKind::Quadrilateral,
+            row_ptr: vec![0],
+            nodes: Vec::new(),
+            values: Vec::new(),
+            cells: Vec::new(),
+        };
+        for (p, g) in patches.iter().zip(numbering) {
+            let (ku, kv) = p.knot_vectors();
+            assert_eq!(g.len(), p.weights().len(), "numbering of the patch");
+            let nu = ku.num_basis();
+            let (pu, pv) = (params(ku, n), params(kv, n));
+            let (ru, rv) = (rows_1d(ku, &pu), rows_1d(kv, &pv));
+            let first = (t.row_ptr.len() - 1) as i64;
+            for (s1, r1) in &rv {
+                for (s0, r0) in &ru {
+                    let (mut num, mut w) = (Vec::new(), 0.0);
+                    for (bq, b1) in r1.iter().enumerate() {
+                        for (a, b0) in r0.iter().enumerate() {
+                            let i = (s0 + a) + nu * (s1 + bq);
+                            let v = b0 * b1 * p.weights()[i];
+                            if v != 0.0 {
+                                num.push((g[i], v));
+                                w += v;
+                            }
+                        }
+                    }
+                    for (node, v) in num {
+                        t.nodes.push(node as u32);
+                        t.values.push(v / w);
+                    }
+                    t.row_ptr.push(t.nodes.len());
+                }
+            }
+            let mu = pu.len();
+            let id = |i: usize, j: usize| first + (i + mu * j) as i64;
+            for j in 0..pv.len() - 1 {
+                for i in 0..mu - 1 {
+                    t.cells.extend_from_slice(&[
+                        id(i, j),
+                        id(i + 1, j),
+                        id(i + 1, j + 1),
+                        id(i, j + 1),
+                    ]);
+                }
+            }
+        }
+        t
+    }
+
+    /// Number of sample points.
+    pub fn num_points(&self) -> usize {
+        self.row_ptr.len() - 1
+    }
+
+    /// Number of cells.
+    pub fn num_cells(&self) -> usize {
+        self.cells.len() / self.kind.nodes()
+    }
+
+    /// The cell type.
+    pub fn kind(&self) -> CellKind {
+        self.kind
+    }
+
+    /// Cell connectivity, flat.
+    pub fn cells(&self) -> &[i64] {
+        &self.cells
+    }
+
+    /// Samples a field with `nc` components per control point (interleaved) into `out`
+    /// (points × nc, interleaved).
+    pub fn sample(&self, c: &[f64], nc: usize, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(self.num_points() * nc, 0.0);
+        for i in 0..self.num_points() {
+            for k in self.row_ptr[i]..self.row_ptr[i + 1] {
+                let (a, v) = (self.nodes[k] as usize, self.values[k]);
+                for comp in 0..nc {
+                    out[i * nc + comp] += v * c[a * nc + comp];
+                }
+            }
+        }
+    }
+
+    /// Samples control points (e.g. the deformed ones) into points × 3.
+    pub fn sample_points(&self, x: &[[f64; 3]]) -> Vec<f64> {
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let mut out = Vec::new();
+        self.sample(&flat, 3, &mut out);
+        out
+    }
+}
+
+fn h5(path: &Path) -> impl Fn(hdf5::Error) -> IgaError + '_ {
+    move |e| IgaError::Output {
+        path: path.display().to_string(),
+        detail: e.to_string(),
+    }
+}
+
+struct Step {
+    time: f64,
+    geometry: String,
+    attributes: Vec<(String, usize, String)>,
+}
+
+/// An HDF5 + XDMF time series over one tessellation.
+pub struct XdmfWriter {
+    h5_path: PathBuf,
+    xdmf_path: PathBuf,
+    file: hdf5::File,
+    kind: CellKind,
+    points: usize,
+    cells: usize,
+    steps: Vec<Step>,
+}
+
+impl XdmfWriter {
+    /// Creates `<dir>/<stem>.h5` and `<dir>/<stem>.xdmf` with the mesh of `tess` and the
+    /// reference geometry `geometry` (points × 3, e.g. [`Tessellation::sample_points`]).
+    ///
+    /// # Errors
+    /// [`IgaError::Output`] naming the file.
+    ///
+    /// # Panics
+    /// If `geometry` does not have points × 3 entries.
+    pub fn create(
+        dir: &Path,
+        stem: &str,
+        tess: &Tessellation,
+        geometry: &[f64],
+    ) -> Result<Self, IgaError> {
+        assert_eq!(
+            geometry.len(),
+            tess.num_points() * 3,
+            "points × 3 coordinates"
+        );
+        let h5_path = dir.join(format!("{stem}.h5"));
+        let xdmf_path = dir.join(format!("{stem}.xdmf"));
+        let path_for_errors = h5_path.clone();
+        let e = h5(&path_for_errors);
+        let file = hdf5::File::create(&h5_path).map_err(&e)?;
+        let mesh = file.create_group("mesh").map_err(&e)?;
+        mesh.new_dataset::<i64>()
+            .shape((tess.num_cells(), tess.kind.nodes()))
+            .create("topology")
+            .map_err(&e)?
+            .write_raw(tess.cells())
+            .map_err(&e)?;
+        mesh.new_dataset::<f64>()
+            .shape((tess.num_points(), 3))
+            .create("geometry")
+            .map_err(&e)?
+            .write_raw(geometry)
+            .map_err(&e)?;
+        file.create_group("geometry").map_err(&e)?;
+        file.create_group("fields").map_err(&e)?;
+        file.flush().map_err(&e)?;
+        Ok(Self {
+            h5_path,
+            xdmf_path,
+            file,
+            kind: tess.kind,
+            points: tess.num_points(),
+            cells: tess.num_cells(),
+            steps: Vec::new(),
+        })
+    }
+
+    /// The XDMF index file.
+    pub fn xdmf_path(&self) -> &Path {
+        &self.xdmf_path
+    }
+
+    /// The HDF5 file.
+    pub fn h5_path(&self) -> &Path {
+        &self.h5_path
+    }
+
+    /// Writes one output time: the moved geometry (None: the reference) and the fields, each
+    /// (name, components 1/3/6/9, points × components values); then flushes and rewrites the
+    /// index.
+    ///
+    /// # Errors
+    /// [`IgaError::Output`], also for a field of the wrong length or component count, or a
+    /// name that is not a plain identifier.
+    pub fn write_step(
+        &mut self,
+        time: f64,
+        geometry: Option<&[f64]>,
+        fields: &[(&str, usize, &[f64])],
+    ) -> Result<(), IgaError> {
+        let e = h5(&self.h5_path);
+        let bad = |detail: String| IgaError::Output {
+            path: self.h5_path.display().to_string(),
+            detail,
+        };
+        let k = self.steps.len();
+        let step = format!("{k:06}");
+        let geometry_path = match geometry {
+            None => "/mesh/geometry".to_owned(),
+            Some(g) => {
+                if g.len() != self.points * 3 {
+                    return Err(bad(format!(
+                        "geometry of step {k}: {} values for {} points",
+                        g.len(),
+                        self.points
+                    )));
+                }
+                let g_grp = self.file.group("geometry").map_err(&e)?;
+                g_grp
+                    .new_dataset::<f64>()
+                    .shape((self.points, 3))
+                    .create(step.as_str())
+                    .map_err(&e)?
+                    .write_raw(g)
+                    .map_err(&e)?;
+                format!("/geometry/{step}")
+            }
+        };
+        let mut attributes = Vec::new();
+        for &(name, nc, values) in fields {
+            if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+                return Err(bad(format!(
+                    "field name {name:?} is not a plain identifier"
+                )));
+            }
+            if ![1, 3, 6, 9].contains(&nc) || values.len() != self.points * nc {
+                return Err(bad(format!(
+                    "field {name} of step {k}: {} values, {nc} components for {} points",
+                    values.len(),
+                    self.points
+                )));
+            }
+            let fg = self.file.group("fields").map_err(&e)?;
+            let grp = match fg.group(name) {
+                Ok(g) => g,
+                Err(_) => fg.create_group(name).map_err(&e)?,
+            };
+            grp.new_dataset::<f64>()
+                .shape((self.points, nc))
+                .create(step.as_str())
+                .map_err(&e)?
+                .write_raw(values)
+                .map_err(&e)?;
+            attributes.push((name.to_owned(), nc, format!("/fields/{name}/{step}")));
+        }
+        self.file.flush().map_err(&e)?;
+        self.steps.push(Step {
+            time,
+            geometry: geometry_path,
+            attributes,
+        });
+        self.write_index()
+    }
+
+    fn write_index(&self) -> Result<(), IgaError> {
+        let h5name = self
+            .h5_path
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let nn = self.kind.nodes();
+        let mut x = String::new();
+        x.push_str("<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n  <Domain>\n    <Grid Name=\"TimeSeries\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
+        for (k, s) in self.steps.iter().enumerate() {
+            let _ = write!(
+                x,
+                "      <Grid Name=\"mesh_{k}\" GridType=\"Uniform\">\n        <Time Value=\"{:e}\"/>\n        <Topology TopologyType=\"{}\" NumberOfElements=\"{}\">\n          <DataItem Dimensions=\"{} {nn}\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{h5name}:/mesh/topology</DataItem>\n        </Topology>\n        <Geometry GeometryType=\"XYZ\">\n          <DataItem Dimensions=\"{} 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5name}:{}</DataItem>\n        </Geometry>\n",
+                s.time,
+                self.kind.xdmf(),
+                self.cells,
+                self.cells,
+                self.points,
+                s.geometry
+            );
+            for (name, nc, path) in &s.attributes {
+                let ty = match nc {
+                    1 => "Scalar",
+                    3 => "Vector",
+                    6 => "Tensor6",
+                    _ => "Tensor",
+                };
+                let _ = write!(
+                    x,
+                    "        <Attribute Name=\"{name}\" AttributeType=\"{ty}\" Center=\"Node\">\n          <DataItem Dimensions=\"{} {nc}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5name}:{path}</DataItem>\n        </Attribute>\n",
+                    self.points
+                );
+            }
+            x.push_str("      </Grid>\n");
+        }
+        x.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
+        let tmp = self.xdmf_path.with_extension("xdmf.tmp");
+        let io = |err: std::io::Error| IgaError::Output {
+            path: self.xdmf_path.display().to_string(),
+            detail: err.to_string(),
+        };
+        std::fs::write(&tmp, x).map_err(io)?;
+        std::fs::rename(&tmp, &self.xdmf_path).map_err(io)
+    }
+}
