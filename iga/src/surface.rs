@@ -129,6 +129,83 @@ impl<const D: usize> NurbsSurface<D> {
     }
 }
 
+impl<const D: usize> NurbsSurface<D> {
+    /// Applies a curve operation to every line of control points along `dir` (0 = u, 1 = v).
+    fn map_lines(
+        &self,
+        dir: usize,
+        op: impl Fn(NurbsCurve<D>) -> Result<NurbsCurve<D>, IgaError>,
+    ) -> Result<Self, IgaError> {
+        assert!(dir < 2, "a surface has directions 0 and 1");
+        let n = [self.ku.num_basis(), self.kv.num_basis()];
+        let other = 1 - dir;
+        let idx = |along: usize, across: usize, n: [usize; 2]| {
+            if dir == 0 {
+                along + n[0] * across
+            } else {
+                across + n[0] * along
+            }
+        };
+        let mut lines = Vec::with_capacity(n[other]);
+        for j in 0..n[other] {
+            let p: Vec<[f64; D]> = (0..n[dir]).map(|i| self.points[idx(i, j, n)]).collect();
+            let w: Vec<f64> = (0..n[dir]).map(|i| self.weights[idx(i, j, n)]).collect();
+            let kv = if dir == 0 { &self.ku } else { &self.kv };
+            lines.push(op(NurbsCurve::new(kv.clone(), p, w)?)?);
+        }
+        let mut m = n;
+        m[dir] = lines[0].points().len();
+        let mut pts = vec![[0.0; D]; m[0] * m[1]];
+        let mut ws = vec![0.0; m[0] * m[1]];
+        for (j, line) in lines.iter().enumerate() {
+            for i in 0..m[dir] {
+                pts[idx(i, j, m)] = line.points()[i];
+                ws[idx(i, j, m)] = line.weights()[i];
+            }
+        }
+        let kv = lines[0].knots().clone();
+        let (ku, kvv) = if dir == 0 {
+            (kv, self.kv.clone())
+        } else {
+            (self.ku.clone(), kv)
+        };
+        Self::new(ku, kvv, pts, ws)
+    }
+
+    /// The same surface with knot `t` inserted once in direction `dir` (0 = u, 1 = v).
+    ///
+    /// # Errors
+    /// [`IgaError::InvalidKnots`] if the multiplicity would exceed the degree.
+    pub fn insert_knot(&self, dir: usize, t: f64) -> Result<Self, IgaError> {
+        self.map_lines(dir, |c| c.insert_knot(t))
+    }
+
+    /// The same surface one degree higher in direction `dir`, continuity kept.
+    pub fn elevate_degree(&self, dir: usize) -> Self {
+        self.map_lines(dir, |c| Ok(c.elevate_degree()))
+            .expect("degree elevation of a valid surface is valid")
+    }
+
+    /// Every knot span in direction `dir` split into `parts` equal spans.
+    ///
+    /// # Panics
+    /// If `parts` is 0.
+    pub fn subdivide(&self, dir: usize, parts: usize) -> Self {
+        assert!(parts > 0, "at least one part per span");
+        let kv = if dir == 0 { &self.ku } else { &self.kv };
+        let spans: Vec<(f64, f64)> = kv.elements().map(|(_, a, b)| (a, b)).collect();
+        self.map_lines(dir, |mut c| {
+            for &(a, b) in &spans {
+                for k in 1..parts {
+                    c = c.insert_knot(a + (b - a) * k as f64 / parts as f64)?;
+                }
+            }
+            Ok(c)
+        })
+        .expect("interior insertion of new knots is valid")
+    }
+}
+
 /// A surface point with its first and second derivatives.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SurfacePoint<const D: usize> {
@@ -323,6 +400,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn surface_refinement_preserves_the_geometry() {
+        let t = torus(3.0, 1.2);
+        let pts: Vec<[f64; 3]> = t
+            .points()
+            .iter()
+            .enumerate()
+            .map(|(i, p)| [p[0], p[1] + 0.2 * (i as f64 * 0.3).sin(), p[2]])
+            .collect();
+        let (ku, kv) = t.knot_vectors();
+        let s = NurbsSurface::new(ku.clone(), kv.clone(), pts, t.weights().to_vec()).unwrap();
+        let r = s
+            .insert_knot(0, 0.13)
+            .unwrap()
+            .elevate_degree(1)
+            .subdivide(0, 3)
+            .elevate_degree(0)
+            .insert_knot(1, 0.77)
+            .unwrap();
+        assert_eq!(r.knot_vectors().0.degree(), 3);
+        assert_eq!(r.knot_vectors().1.degree(), 3);
+        let (mut e1, mut e2) = (s.workspace(0), r.workspace(0));
+        let mut worst: f64 = 0.0;
+        for (u, v) in samples() {
+            let a = s.point_with(u, v, &mut e1);
+            let b = r.point_with(u, v, &mut e2);
+            for d in 0..3 {
+                worst = worst.max((a[d] - b[d]).abs());
+            }
+        }
+        assert!(worst < 1e-12, "{worst}");
     }
 
     #[test]

@@ -185,9 +185,13 @@ fn paraview_reads_the_tube() {
     }
     let script =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/paraview/read_xdmf.py");
+    let xdmf = w.xdmf_path().canonicalize().unwrap();
+    drop(w);
     let out = std::process::Command::new("pvpython")
+        // ParaView's reader opens the file more than once; HDF5 1.10's locks refuse that.
+        .env("HDF5_USE_FILE_LOCKING", "FALSE")
         .arg(&script)
-        .arg(w.xdmf_path().canonicalize().unwrap())
+        .arg(&xdmf)
         .output()
         .expect("pvpython not found: apt-get install paraview");
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -7,14 +7,14 @@ import json
 import sys
 
 from paraview import servermanager
-from paraview.simple import Xdmf3ReaderT, UpdatePipeline
+from paraview.simple import Xdmf3ReaderT
 
 path = sys.argv[1]
 reader = Xdmf3ReaderT(FileName=[path])
 times = list(reader.TimestepValues) if reader.TimestepValues else [0.0]
 out = {"times": times, "steps": []}
 for t in times:
-    UpdatePipeline(time=t, proxy=reader)
+    reader.UpdatePipeline(t)
     data = servermanager.Fetch(reader)
     block = data.GetBlock(0) if data.IsA("vtkMultiBlockDataSet") else data
     pd = block.GetPointData()
