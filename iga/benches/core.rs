@@ -85,8 +85,8 @@ fn kernel_rate(c: &mut Criterion) {
     ev.compute(&mp, &el).unwrap();
     let (n, nq) = (ev.num_local() as u64, ev.num_points() as u64);
     let mut g = c.benchmark_group("kernel");
-    // Laplace: per point and row 3 products, then per entry 3 products + 3 additions.
-    g.throughput(Throughput::Elements(nq * n * (3 + 6 * n)));
+    // Laplace: scaling 3 nq n, then the GEMM Gᵀ G with G (3 nq × n): 2 n² (3 nq).
+    g.throughput(Throughput::Elements(3 * nq * n + 6 * n * n * nq));
     let mut ke = vec![0.0; (n * n) as usize];
     let k = laplace();
     g.bench_function("laplace", |b| {
@@ -96,8 +96,11 @@ fn kernel_rate(c: &mut Criterion) {
             black_box(&ke);
         })
     });
-    // Mass + elasticity: per pair 4 + 6 (mass, ∇·∇), then 9 entries × (2 + 2 + 1) + 3 diagonal.
-    g.throughput(Throughput::Elements(nq * n * n * (10 + 45 + 6)));
+    // Mass + elasticity: scaling 4 nq n, GEMMs Gᵀ G (2 (3n)² nq) and R̃ᵀ R̃ (2 n² nq), then per
+    // pair (a, b) 5 flops for the diagonal and 9 entries × 4.
+    g.throughput(Throughput::Elements(
+        4 * nq * n + 18 * n * n * nq + 2 * n * n * nq + 41 * n * n,
+    ));
     let mut ke = vec![0.0; (9 * n * n) as usize];
     let k = vector();
     g.bench_function("vector", |b| {

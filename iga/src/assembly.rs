@@ -1085,33 +1085,53 @@ pub mod kernels {
     }
 
     /// Poisson's problem −Δu = f: a(u, v) = ∫ ∇u·∇v dx, ℓ(v) = ∫ f v dx.
+    ///
+    /// The stiffness is formed as one dense product Kₑ = Gᵀ G with G the (3 n_q × n) matrix of
+    /// rows √dx_q ∂_c R_a(x_q): the quadrature sum Σ_q dx_q ∇Rₐ·∇R_b as a GEMM (faer), which
+    /// runs near dense-matrix speed instead of a scalar triple loop.
     pub struct Laplace<F> {
         /// The source f.
         pub f: F,
     }
 
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+
     impl<F: Fn([f64; 3]) -> f64 + Sync> Kernel for Laplace<F> {
-        fn element(
-            &self,
-            ev: &ElementEval,
-            mut ke: Option<&mut [f64]>,
-            mut fe: Option<&mut [f64]>,
-        ) {
-            let n = ev.num_local();
-            for q in 0..ev.num_points() {
-                let dx = ev.dx(q);
-                let [gx, gy, gz] = ev.gradients_by_component(q);
-                if let Some(ke) = ke.as_deref_mut() {
-                    for a in 0..n {
-                        let (ax, ay, az) = (gx[a] * dx, gy[a] * dx, gz[a] * dx);
-                        let row = &mut ke[a * n..(a + 1) * n];
-                        for b in 0..n {
-                            row[b] += ax * gx[b] + ay * gy[b] + az * gz[b];
+        fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, mut fe: Option<&mut [f64]>) {
+            let (n, nq) = (ev.num_local(), ev.num_points());
+            if let Some(ke) = ke {
+                SCRATCH.with_borrow_mut(|g| {
+                    // Column-major (3 nq) × n.
+                    let rows = 3 * nq;
+                    g.clear();
+                    g.resize(rows * n, 0.0);
+                    for q in 0..nq {
+                        let s = ev.dx(q).sqrt();
+                        let comps = ev.gradients_by_component(q);
+                        for (c, gc) in comps.iter().enumerate() {
+                            for a in 0..n {
+                                g[a * rows + 3 * q + c] = s * gc[a];
+                            }
                         }
                     }
-                }
-                if let Some(fe) = fe.as_deref_mut() {
-                    let f = (self.f)(ev.x(q)) * dx;
+                    let gm = faer::MatRef::from_column_major_slice(&g[..], rows, n);
+                    let k = faer::MatMut::from_column_major_slice_mut(ke, n, n);
+                    faer::linalg::matmul::matmul(
+                        k,
+                        faer::Accum::Add,
+                        gm.transpose(),
+                        gm,
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                    crate::clear_upper_simd_state();
+                });
+            }
+            if let Some(fe) = fe.as_deref_mut() {
+                for q in 0..nq {
+                    let f = (self.f)(ev.x(q)) * ev.dx(q);
                     for (fa, r) in fe.iter_mut().zip(ev.values(q)) {
                         *fa += r * f;
                     }
@@ -1194,6 +1214,12 @@ pub mod kernels {
 
     /// Linear elastodynamics' operator for a 3-vector u: ρ/Δt² mass plus isotropic stiffness,
     /// a(u, v) = ∫ (m u·v + λ (∇·u)(∇·v) + 2μ ε(u):ε(v)) dx.
+    ///
+    /// For u = R_b e_j, v = Rₐ eᵢ the integrand is m Rₐ R_b δᵢⱼ + λ ∂ᵢRₐ ∂ⱼR_b +
+    /// μ (∂ⱼRₐ ∂ᵢR_b + δᵢⱼ ∇Rₐ·∇R_b). With G = [G₀ G₁ G₂] (n_q × 3n), G_c[q, a] = √dx_q ∂_cRₐ,
+    /// all nine products P_ij = G_iᵀ G_j come from one GEMM P = Gᵀ G, the mass from
+    /// M = R̃ᵀ R̃ (R̃[q, a] = √dx_q Rₐ), and the element matrix is
+    /// K[3a+i, 3b+j] = λ P_ij[a, b] + μ P_ji[a, b] + δᵢⱼ (μ Σ_c P_cc[a, b] + m M[a, b]).
     pub struct MassElasticity {
         /// Mass coefficient m (ρ/Δt²).
         pub mass: f64,
@@ -1203,6 +1229,11 @@ pub mod kernels {
         pub mu: f64,
     }
 
+    thread_local! {
+        static ELASTIC: std::cell::RefCell<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> =
+            const { std::cell::RefCell::new((Vec::new(), Vec::new(), Vec::new(), Vec::new())) };
+    }
+
     impl Kernel for MassElasticity {
         fn components(&self) -> usize {
             3
@@ -1210,30 +1241,67 @@ pub mod kernels {
 
         fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, _fe: Option<&mut [f64]>) {
             let Some(ke) = ke else { return };
-            let n = ev.num_local();
+            let (n, nq) = (ev.num_local(), ev.num_points());
             let nd = 3 * n;
-            for q in 0..ev.num_points() {
-                let (dx, r, g) = (ev.dx(q), ev.values(q), ev.gradients(q));
+            ELASTIC.with_borrow_mut(|(g, r, p, m)| {
+                g.clear();
+                g.resize(nq * nd, 0.0);
+                r.clear();
+                r.resize(nq * n, 0.0);
+                // Column-major: G (nq × 3n), R̃ (nq × n).
+                for q in 0..nq {
+                    let s = ev.dx(q).sqrt();
+                    for (c, gc) in ev.gradients_by_component(q).iter().enumerate() {
+                        for a in 0..n {
+                            g[(c * n + a) * nq + q] = s * gc[a];
+                        }
+                    }
+                    for (a, v) in ev.values(q).iter().enumerate() {
+                        r[a * nq + q] = s * v;
+                    }
+                }
+                p.clear();
+                p.resize(nd * nd, 0.0);
+                m.clear();
+                m.resize(n * n, 0.0);
+                let gm = faer::MatRef::from_column_major_slice(&g[..], nq, nd);
+                let rm = faer::MatRef::from_column_major_slice(&r[..], nq, n);
+                faer::linalg::matmul::matmul(
+                    faer::MatMut::from_column_major_slice_mut(&mut p[..], nd, nd),
+                    faer::Accum::Replace,
+                    gm.transpose(),
+                    gm,
+                    1.0,
+                    faer::Par::Seq,
+                );
+                faer::linalg::matmul::matmul(
+                    faer::MatMut::from_column_major_slice_mut(&mut m[..], n, n),
+                    faer::Accum::Replace,
+                    rm.transpose(),
+                    rm,
+                    1.0,
+                    faer::Par::Seq,
+                );
+                crate::clear_upper_simd_state();
+                // P is symmetric: P[(i n + a), (j n + b)] = P_ij[a, b] = P_ji[b, a].
+                let at = |i: usize, a: usize, j: usize, b: usize| p[(j * n + b) * nd + i * n + a];
                 for a in 0..n {
-                    let (ra, ga) = (r[a] * dx, [g[a][0] * dx, g[a][1] * dx, g[a][2] * dx]);
                     for b in 0..n {
-                        let gb = g[b];
-                        let m = self.mass * ra * r[b];
-                        let gg = ga[0] * gb[0] + ga[1] * gb[1] + ga[2] * gb[2];
+                        let lap = at(0, a, 0, b) + at(1, a, 1, b) + at(2, a, 2, b);
+                        let diag = self.mu * lap + self.mass * m[b * n + a];
                         for i in 0..3 {
                             let row = (3 * a + i) * nd + 3 * b;
                             for j in 0..3 {
-                                // λ ∂ᵢRₐ ∂ⱼR_b + μ (∂ⱼRₐ ∂ᵢR_b + δᵢⱼ ∇Rₐ·∇R_b)
-                                let mut v = self.lambda * ga[i] * gb[j] + self.mu * ga[j] * gb[i];
+                                let mut v = self.lambda * at(i, a, j, b) + self.mu * at(j, a, i, b);
                                 if i == j {
-                                    v += self.mu * gg + m;
+                                    v += diag;
                                 }
                                 ke[row + j] += v;
                             }
                         }
                     }
                 }
-            }
+            });
         }
     }
 }
@@ -1395,6 +1463,51 @@ mod tests {
         let vol: f64 = ones.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>() / 2.0;
         let exact = std::f64::consts::PI * 1.2f64.powi(2) * 2.0;
         assert!((vol / exact - 1.0).abs() < 1e-5, "{vol} vs {exact}");
+    }
+
+    #[test]
+    fn elasticity_kernel_has_rigid_modes_and_the_energy_of_uniform_strain() {
+        let mp = ogrid_cylinder(1.0, 2.0, 0.45, None).refined(2, 2).unwrap();
+        let asm = Assembler::new(&mp, 3);
+        let (lambda, mu) = (3.0, 1.5);
+        let k = kernels::MassElasticity {
+            mass: 0.0,
+            lambda,
+            mu,
+        };
+        let mut a = asm.matrix();
+        asm.assemble(&mp, &k, Some(&mut a), None, Mode::Parallel)
+            .unwrap();
+        let (x, _) = mp.global_points();
+        let field = |f: &dyn Fn([f64; 3]) -> [f64; 3]| -> Vec<f64> {
+            x.iter().flat_map(|p| f(*p)).collect()
+        };
+        let scale = (0..asm.num_dofs()).map(|i| a.get(i, i)).fold(0.0, f64::max);
+        let mut y = vec![0.0; asm.num_dofs()];
+        // Translations and infinitesimal rotations ω × x carry no strain: K u = 0.
+        let modes: [&dyn Fn([f64; 3]) -> [f64; 3]; 4] = [
+            &|_| [1.0, 0.0, 0.0],
+            &|_| [0.0, 0.0, 1.0],
+            &|p| [-p[1], p[0], 0.0],
+            &|p| [p[2], 0.0, -p[0]],
+        ];
+        for (m, f) in modes.iter().enumerate() {
+            a.mul_vec(&field(f), &mut y);
+            let worst = y.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-12 * scale, "mode {m}: {worst}");
+        }
+        // u = E x with E symmetric: uᵀ K u = |Ω| (λ (tr E)² + 2μ E:E).
+        let e = [[0.3, 0.1, -0.2], [0.1, -0.4, 0.05], [-0.2, 0.05, 0.25]];
+        let u =
+            field(&|p| std::array::from_fn(|i| e[i][0] * p[0] + e[i][1] * p[1] + e[i][2] * p[2]));
+        a.mul_vec(&u, &mut y);
+        let energy: f64 = u.iter().zip(&y).map(|(p, q)| p * q).sum();
+        let tr = e[0][0] + e[1][1] + e[2][2];
+        let ee: f64 = e.iter().flatten().map(|v| v * v).sum();
+        let vol = std::f64::consts::PI * 2.0;
+        let exact = vol * (lambda * tr * tr + 2.0 * mu * ee);
+        // |Ω| by Gauss quadrature of the rational map: accurate to ~1e-5 at this mesh.
+        assert!((energy / exact - 1.0).abs() < 1e-4, "{energy} vs {exact}");
     }
 
     #[test]

@@ -80,3 +80,23 @@ pub mod surface;
 pub mod volume;
 
 pub use knots::{IgaError, KnotVector};
+
+/// Clears the upper halves of the vector registers (`vzeroupper`) after a call into faer's
+/// runtime-dispatched AVX/AVX-512 kernels. Without it, the SSE-encoded code that follows (ours,
+/// compiled for baseline x86-64) pays the dirty-upper-state penalty: measured here, element
+/// evaluation ran 2.5× and the vector kernel 3.4× slower after one faer GEMM in the same thread.
+#[inline]
+pub fn clear_upper_simd_state() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx")]
+        fn zero_upper() {
+            // SAFETY: only reached when the CPU has AVX (checked below).
+            unsafe { std::arch::x86_64::_mm256_zeroupper() }
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: AVX is present.
+            unsafe { zero_upper() }
+        }
+    }
+}

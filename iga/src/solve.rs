@@ -57,6 +57,7 @@ impl Cholesky {
             Llt::try_new_with_symbolic(self.symbolic.clone(), a.as_faer(), Side::Lower)
                 .map_err(|e| fail("Cholesky", e))?,
         );
+        crate::clear_upper_simd_state();
         Ok(())
     }
 
@@ -71,6 +72,7 @@ impl Cholesky {
             .as_ref()
             .expect("factor before solving")
             .solve_in_place_with_conj(Conj::No, m);
+        crate::clear_upper_simd_state();
     }
 }
 
@@ -114,6 +116,7 @@ impl SparseLu {
             Lu::try_new_with_symbolic(self.symbolic.clone(), a.as_faer())
                 .map_err(|e| fail("LU", e))?,
         );
+        crate::clear_upper_simd_state();
         Ok(())
     }
 
@@ -128,5 +131,6 @@ impl SparseLu {
             .as_ref()
             .expect("factor before solving")
             .solve_in_place_with_conj(Conj::No, m);
+        crate::clear_upper_simd_state();
     }
 }
