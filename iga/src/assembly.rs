@@ -1099,7 +1099,7 @@ pub mod kernels {
     }
 
     impl<F: Fn([f64; 3]) -> f64 + Sync> Kernel for Laplace<F> {
-        fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, mut fe: Option<&mut [f64]>) {
+        fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, fe: Option<&mut [f64]>) {
             let (n, nq) = (ev.num_local(), ev.num_points());
             if let Some(ke) = ke {
                 SCRATCH.with_borrow_mut(|g| {
@@ -1129,7 +1129,7 @@ pub mod kernels {
                     crate::clear_upper_simd_state();
                 });
             }
-            if let Some(fe) = fe.as_deref_mut() {
+            if let Some(fe) = fe {
                 for q in 0..nq {
                     let f = (self.f)(ev.x(q)) * ev.dx(q);
                     for (fa, r) in fe.iter_mut().zip(ev.values(q)) {
@@ -1229,8 +1229,11 @@ pub mod kernels {
         pub mu: f64,
     }
 
+    /// Per-thread buffers of the elasticity kernel: G, R̃, P, M.
+    type Buffers = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
     thread_local! {
-        static ELASTIC: std::cell::RefCell<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> =
+        static ELASTIC: std::cell::RefCell<Buffers> =
             const { std::cell::RefCell::new((Vec::new(), Vec::new(), Vec::new(), Vec::new())) };
     }
 
