@@ -662,22 +662,16 @@ impl Assembler {
         // SAFETY: columns are sorted and unique (sorted unique neighbours, contiguous
         // components), col_ptr is non-decreasing and ends at row_idx.len(), rows < n.
         let pattern = unsafe { SymbolicSparseColMat::new_unchecked(n, n, col_ptr, None, row_idx) };
-        // Blocks: runs of consecutive elements along u (same patch, same v and w spans), kept
-        // whole so each thread walks neighbouring elements (cache reuse as in serial order).
-        // Greedy colouring of the blocks: lowest colour not used by any block sharing a node.
+        // Blocks: runs of consecutive elements of one patch and one w-layer spanning up to
+        // BLOCK_ROWS rows of v (u fastest inside), kept whole so each thread walks neighbouring
+        // elements in serial order (cache reuse). Greedy colouring of the blocks: lowest colour
+        // not used by any block sharing a node (a structured patch needs about 3 × 2 colours).
+        const BLOCK_ROWS: usize = 8;
+        let key = |el: &Element| (el.patch, el.span[2], el.span[1] / BLOCK_ROWS);
         let mut blocks: Vec<std::ops::Range<usize>> = Vec::new();
         for (e, el) in elements.iter().enumerate() {
             match blocks.last_mut() {
-                Some(b)
-                    if {
-                        let prev = &elements[b.end - 1];
-                        prev.patch == el.patch
-                            && prev.span[1] == el.span[1]
-                            && prev.span[2] == el.span[2]
-                    } =>
-                {
-                    b.end = e + 1
-                }
+                Some(b) if key(&elements[b.end - 1]) == key(el) => b.end = e + 1,
                 _ => blocks.push(e..e + 1),
             }
         }
@@ -1424,7 +1418,24 @@ mod tests {
             .unwrap();
         // Scalar Laplacian with a source.
         let asm = Assembler::new(&mp, 1);
-        assert!(asm.num_colors() >= 9, "{} colours", asm.num_colors());
+        // The colouring's invariant: no node in two blocks of one colour.
+        let mut owner = vec![usize::MAX; mp.num_global()];
+        let mut nodes = Vec::new();
+        for (c, color) in asm.colors.iter().enumerate() {
+            for (b, block) in color.iter().enumerate() {
+                for el in &asm.elements[block.clone()] {
+                    element_nodes(&mp, el, &mut nodes);
+                    for &g in &nodes {
+                        let tag = c * 1_000_000 + b;
+                        assert!(
+                            owner[g] == usize::MAX || owner[g] == tag || owner[g] / 1_000_000 != c
+                        );
+                        owner[g] = tag;
+                    }
+                }
+            }
+        }
+        assert!(asm.num_colors() >= 2, "{} colours", asm.num_colors());
         let k = kernels::Laplace {
             f: |x: [f64; 3]| x[0].sin() + x[2],
         };
