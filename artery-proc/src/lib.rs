@@ -1,11 +1,91 @@
 //! # artery-proc: the artery participant
 //!
-//! The hyperelastic artery wall with prestress and damping. The binary `artery-proc` is the [participant loop](protocol::participant) over
+//! The artery wall of paper §2.3.1: a total-Lagrangian compressible neo-Hookean solid on
+//! multipatch trivariate NURBS, with prestress, damping body force and the sliding end
+//! conditions. The binary `artery-proc` is the [participant loop](protocol::participant) over
 //! [`build`]: kind `solver` is this crate's physics, every other kind a [stub](stubs).
+//!
+//! Layers:
+//! - [`material`]: the strain energy of eq. 4, S of eq. 5 and its tangent ℂ;
+//! - [`wall`]: the discrete wall (weak form of eq. 3 written out there), constraints, follower
+//!   pressure, Newton with a consistent tangent, generalized-α steps;
+//! - [`prestress`]: the fixed-point procedure of eq. 6–7 for S₀ and its HDF5 storage.
 #![deny(missing_docs)]
+#![allow(clippy::needless_range_loop)]
+
+pub mod material;
+pub mod prestress;
+pub mod wall;
 
 use protocol::message::Configure;
 use protocol::{SolverResult, Subsolver};
+
+/// Errors of the artery solver; each names what failed and where.
+#[derive(Debug, thiserror::Error)]
+pub enum ArteryError {
+    /// A parameter out of range or inconsistent (the field is named).
+    #[error("artery parameter `{field}`: {detail}")]
+    Parameter {
+        /// The case field.
+        field: String,
+        /// What is wrong.
+        detail: String,
+    },
+    /// An element turned inside out (det F ≤ 0 or not finite at a quadrature point).
+    #[error("inverted element: patch {patch}, knot spans {element:?}, det F = {det:e}")]
+    Inverted {
+        /// Patch.
+        patch: usize,
+        /// Knot-span indices of the element.
+        element: [usize; 3],
+        /// det F found.
+        det: f64,
+    },
+    /// Newton did not converge.
+    #[error("Newton failed after {iterations} iterations ({detail}); residual history {}", fmt_history(.residuals))]
+    Newton {
+        /// Iterations done.
+        iterations: usize,
+        /// Residual norms per iteration.
+        residuals: Vec<f64>,
+        /// Why it stopped.
+        detail: String,
+    },
+    /// The prestress fixed point did not converge (S₀ of the last iteration is kept).
+    #[error("prestress did not converge in {iterations} iterations; max |y| per iteration {}", fmt_history(.history))]
+    Prestress {
+        /// Iterations done.
+        iterations: usize,
+        /// Maximum displacement per iteration, cm.
+        history: Vec<f64>,
+    },
+    /// A failure of the spline core (geometry, factorization, GMRES).
+    #[error(transparent)]
+    Iga(#[from] iga::IgaError),
+    /// Reading or writing a file.
+    #[error("{path}: {detail}")]
+    File {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        detail: String,
+    },
+}
+
+/// A history as `[1.234e0, …]`.
+fn fmt_history(h: &[f64]) -> String {
+    let v: Vec<String> = h.iter().map(|x| format!("{x:.3e}")).collect();
+    format!("[{}]", v.join(", "))
+}
+
+impl ArteryError {
+    pub(crate) fn param(field: &str, detail: String) -> Self {
+        Self::Parameter {
+            field: field.to_string(),
+            detail,
+        }
+    }
+}
 
 /// Builds the subsolver that `cfg.kind` names.
 ///
@@ -14,10 +94,14 @@ use protocol::{SolverResult, Subsolver};
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
     match cfg.kind.as_str() {
         "solver" => Err(format!(
-            "participant `{}`: the artery physics (hyperelastic artery wall with prestress and damping) is not implemented yet (issue #6); \
+            "participant `{}`: the coupled artery participant is not wired yet (issue #6); \
              choose a stub kind: {}",
             cfg.participant,
-            stubs::KINDS.iter().map(|k| k.0).collect::<Vec<_>>().join(", ")
+            stubs::KINDS
+                .iter()
+                .map(|k| k.0)
+                .collect::<Vec<_>>()
+                .join(", ")
         )
         .into()),
         _ => stubs::build(cfg),

@@ -832,6 +832,52 @@ impl Assembler {
         Ok(())
     }
 
+    /// Adds one element's matrix `ke` (row-major, local dof a·n_c + c over `nodes`) into
+    /// `matrix` and its vector `fe` into `vector`: the scatter of [`assemble`](Self::assemble),
+    /// for terms a caller integrates itself (face loads, point constraints).
+    ///
+    /// # Panics
+    /// If a pair of `nodes` is outside the pattern (nodes of no common element) or the sizes
+    /// differ.
+    pub fn add_local(
+        &self,
+        matrix: Option<&mut SparseMatrix>,
+        vector: Option<&mut [f64]>,
+        nodes: &[usize],
+        ke: &[f64],
+        fe: &[f64],
+    ) {
+        let nc = self.components;
+        let n = nodes.len() * nc;
+        if let Some(m) = matrix {
+            assert!(
+                Arc::ptr_eq(&m.pattern, &self.pattern),
+                "matrix of another pattern"
+            );
+            assert_eq!(ke.len(), n * n, "element matrix size");
+            let cp = self.pattern.col_ptr();
+            for (b, &gb) in nodes.iter().enumerate() {
+                for (a, &ga) in nodes.iter().enumerate() {
+                    let pos = self.position(ga, gb);
+                    for cb in 0..nc {
+                        let col_len = cp[gb * nc + cb] - cp[gb * nc];
+                        for ca in 0..nc {
+                            m.values[pos + col_len + ca] += ke[(a * nc + ca) * n + b * nc + cb];
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(v) = vector {
+            assert_eq!(fe.len(), n, "element vector size");
+            for (a, &ga) in nodes.iter().enumerate() {
+                for ca in 0..nc {
+                    v[ga * nc + ca] += fe[a * nc + ca];
+                }
+            }
+        }
+    }
+
     /// Evaluates, integrates and scatters one element.
     ///
     /// # Safety
