@@ -15,6 +15,7 @@
 
 pub mod material;
 pub mod prestress;
+pub mod verify;
 pub mod wall;
 
 use protocol::message::Configure;

@@ -90,6 +90,9 @@ pub struct NewtonParams {
     pub rtol: f64,
     /// Absolute residual tolerance, in dyn.
     pub atol: f64,
+    /// Also converged when an update changes no displacement by more than `dtol` × max |y|
+    /// (the residual has reached its round-off floor).
+    pub dtol: f64,
 }
 
 impl Default for NewtonParams {
@@ -98,6 +101,7 @@ impl Default for NewtonParams {
             max_iterations: 25,
             rtol: 1e-9,
             atol: 0.0,
+            dtol: 1e-13,
         }
     }
 }
@@ -534,6 +538,11 @@ impl Wall {
             info.seconds.1 += t1.elapsed().as_secs_f64();
             for (x, d) in u.iter_mut().zip(&du) {
                 *x += d;
+            }
+            let umax = u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let dmax = du.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if it > 0 && dmax <= params.dtol * umax {
+                return Ok(info);
             }
         }
         Err(ArteryError::Newton {
