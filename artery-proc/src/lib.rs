@@ -14,6 +14,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod material;
+pub mod participant;
 pub mod prestress;
 pub mod verify;
 pub mod wall;
@@ -91,20 +92,10 @@ impl ArteryError {
 /// Builds the subsolver that `cfg.kind` names.
 ///
 /// # Errors
-/// An unknown kind, bad parameters, or kind `solver` while the physics is not there yet.
+/// An unknown kind or bad parameters.
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
     match cfg.kind.as_str() {
-        "solver" => Err(format!(
-            "participant `{}`: the coupled artery participant is not wired yet (issue #6); \
-             choose a stub kind: {}",
-            cfg.participant,
-            stubs::KINDS
-                .iter()
-                .map(|k| k.0)
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-        .into()),
+        "solver" => Ok(Box::new(participant::ArteryParticipant::new(cfg)?)),
         _ => stubs::build(cfg),
     }
 }

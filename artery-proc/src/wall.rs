@@ -435,6 +435,34 @@ impl Wall {
         Ok(out)
     }
 
+    /// Calls `f(values, nodes, weight, F, point)` at every quadrature point for the
+    /// displacement `u` (`point` indexes [`prestress`](Self::prestress)).
+    ///
+    /// # Errors
+    /// Spline errors.
+    pub fn for_each_point(
+        &self,
+        u: &[f64],
+        mut f: impl FnMut(&[f64], &[usize], f64, &[[f64; 3]; 3], usize),
+    ) -> Result<(), ArteryError> {
+        let mut evs: Vec<Option<ElementEval>> = vec![None; self.mesh.patches().len()];
+        for (e, el) in self.asm.elements().iter().enumerate() {
+            let ev = evs[el.patch].get_or_insert_with(|| self.eval_for(el.patch));
+            ev.compute(&self.mesh, el)?;
+            for q in 0..ev.num_points() {
+                let fq = deformation_gradient(ev, q, u);
+                f(
+                    ev.values(q),
+                    ev.nodes(),
+                    ev.dx(q),
+                    &fq,
+                    self.qp_offset[e] + q,
+                );
+            }
+        }
+        Ok(())
+    }
+
     fn eval_for(&self, patch: usize) -> ElementEval {
         let p = &self.mesh.patches()[patch];
         let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());

@@ -75,6 +75,10 @@ impl<'a, 'b> Outputs<'a, 'b> {
     pub fn new(names: &'a [String], data: &'a mut [&'b mut [f64]]) -> Self {
         Self { names, data }
     }
+    /// The name of the `i`-th output.
+    pub fn name(&self, i: usize) -> &str {
+        &self.names[i]
+    }
     /// The `i`-th output, in the case's order.
     pub fn at(&mut self, i: usize) -> &mut [f64] {
         self.data[i]

@@ -1,0 +1,538 @@
+//! The artery behind the [`Subsolver`] trait (kind `solver`).
+//!
+//! ```toml
+//! [[participant]]
+//! name = "artery"
+//! role = "artery"
+//! reads = ["pressure"]                 # and/or "lumen_force"
+//! writes = ["lumen_displacement"]      # and/or "lumen_velocity", "lumen_stretch"
+//! [participant.params]
+//! youngs_modulus = 1e7                 # dyn/cm²
+//! poisson_ratio = 0.45
+//! density = 1.0                        # g/cm³
+//! damping = 1e4                        # C_damp, 1/s
+//! lumen = "inner"                      # the face the fluid loads
+//! output_every = 10                    # steps between XDMF outputs (0: none)
+//! # prestress = "prestress.h5"         # S₀ from an earlier `prestress` run
+//! [participant.params.mesh]            # the ring tube (until geometry files exist)
+//! inner_radius = 1.0
+//! outer_radius = 1.25
+//! length = 5.0
+//! elements = [2, 4, 10]                # radial, around per quarter, axial
+//! [[participant.params.constraint]]
+//! kind = "sliding"                     # clamped | sliding | symmetry | displacement
+//! face = "inlet"
+//! ```
+//! Inputs: `pressure` (one value, a uniform follower pressure on the lumen face, dyn/cm²) and
+//! `lumen_force` (consistent nodal forces on the lumen nodes, 3 per node, dyn). Outputs at
+//! n+αf: `lumen_displacement`, `lumen_velocity` (3 per lumen node), `lumen_stretch` (mean
+//! of |x|/|X| over the lumen control points, distances from the z axis: the circumferential
+//! stretch of a tube, exact for an axisymmetric state). Results: `artery.h5`/`artery.xdmf` with
+//! displacement, velocity, von Mises and principal Cauchy stresses (quadrature-point values
+//! lumped onto the control points, then sampled).
+
+use std::path::PathBuf;
+
+use iga::output::{Tessellation, XdmfWriter};
+use protocol::message::{Configure, FieldDecl, Quantity, StepInfo};
+use protocol::{Inputs, Outputs, SolverResult, Subsolver};
+use serde::Deserialize;
+
+use crate::ArteryError;
+use crate::material::{NeoHookean, principal, von_mises};
+use crate::prestress::read_prestress;
+use crate::verify::tube;
+use crate::wall::{Constraint, Loads, NewtonParams, State, Wall, predict};
+
+/// The participant's parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    /// E, dyn/cm².
+    pub youngs_modulus: f64,
+    /// ν.
+    pub poisson_ratio: f64,
+    /// ρ_s, g/cm³.
+    #[serde(default = "one")]
+    pub density: f64,
+    /// C_damp, 1/s.
+    #[serde(default = "default_damping")]
+    pub damping: f64,
+    /// The face the fluid loads.
+    #[serde(default = "default_lumen")]
+    pub lumen: String,
+    /// Steps between outputs.
+    #[serde(default = "ten")]
+    pub output_every: u64,
+    /// S₀ file (relative to the case directory).
+    pub prestress: Option<PathBuf>,
+    /// The mesh.
+    pub mesh: TubeMesh,
+    /// Constraints.
+    #[serde(default)]
+    pub constraint: Vec<ConstraintSpec>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_damping() -> f64 {
+    1e4
+}
+fn default_lumen() -> String {
+    "inner".into()
+}
+fn ten() -> u64 {
+    10
+}
+
+/// A ring tube mesh.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TubeMesh {
+    /// a, cm.
+    pub inner_radius: f64,
+    /// b, cm.
+    pub outer_radius: f64,
+    /// Length, cm.
+    pub length: f64,
+    /// Elements radial, around (per quarter), axial.
+    pub elements: [usize; 3],
+}
+
+/// One constraint of the case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintSpec {
+    /// clamped | sliding | symmetry | displacement.
+    pub kind: String,
+    /// Face (all but symmetry).
+    pub face: Option<String>,
+    /// Axis (symmetry).
+    pub axis: Option<usize>,
+    /// Plane position (symmetry).
+    #[serde(default)]
+    pub at: f64,
+    /// Displacement (displacement).
+    pub value: Option<[f64; 3]>,
+}
+
+impl ConstraintSpec {
+    fn to_constraint(&self, k: usize) -> Result<Constraint, ArteryError> {
+        let field = format!("constraint[{k}]");
+        let face = || {
+            self.face.clone().ok_or_else(|| {
+                ArteryError::param(
+                    &format!("{field}.face"),
+                    format!("needed for kind `{}`", self.kind),
+                )
+            })
+        };
+        Ok(match self.kind.as_str() {
+            "clamped" => Constraint::Clamped(face()?),
+            "sliding" => Constraint::Sliding(face()?),
+            "displacement" => Constraint::Displacement(
+                face()?,
+                self.value.ok_or_else(|| {
+                    ArteryError::param(
+                        &format!("{field}.value"),
+                        "needed for kind `displacement`".into(),
+                    )
+                })?,
+            ),
+            "symmetry" => Constraint::Symmetry {
+                axis: self.axis.ok_or_else(|| {
+                    ArteryError::param(
+                        &format!("{field}.axis"),
+                        "needed for kind `symmetry`".into(),
+                    )
+                })?,
+                at: self.at,
+            },
+            other => {
+                return Err(ArteryError::param(
+                    &format!("{field}.kind"),
+                    format!("`{other}`: expected clamped, sliding, symmetry or displacement"),
+                ));
+            }
+        })
+    }
+}
+
+/// Builds the wall of `params` (relative files against `case_dir`).
+///
+/// # Errors
+/// Bad parameters, naming the field.
+pub fn build_wall(params: &Params, case_dir: &std::path::Path) -> Result<Wall, ArteryError> {
+    let m = &params.mesh;
+    if !(m.inner_radius > 0.0 && m.outer_radius > m.inner_radius && m.length > 0.0) {
+        return Err(ArteryError::param(
+            "mesh",
+            format!(
+                "need 0 < inner_radius < outer_radius and length > 0, got {}, {}, {}",
+                m.inner_radius, m.outer_radius, m.length
+            ),
+        ));
+    }
+    if m.elements.contains(&0) {
+        return Err(ArteryError::param(
+            "mesh.elements",
+            "every count must be ≥ 1".into(),
+        ));
+    }
+    let mesh = tube(
+        m.inner_radius,
+        m.outer_radius,
+        m.length,
+        m.elements[0],
+        m.elements[1],
+        m.elements[2],
+    );
+    let material = NeoHookean::from_young_poisson(params.youngs_modulus, params.poisson_ratio)?;
+    let constraints = params
+        .constraint
+        .iter()
+        .enumerate()
+        .map(|(k, c)| c.to_constraint(k))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut wall = Wall::new(mesh, material, params.density, params.damping, &constraints)?;
+    wall.mesh()
+        .boundary(&params.lumen)
+        .map_err(|e| ArteryError::param("lumen", e.to_string()))?;
+    if let Some(p) = &params.prestress {
+        let path = case_dir.join(p);
+        let s0 = read_prestress(&path, wall.num_points(), wall.num_elements())?;
+        wall.set_prestress(s0)?;
+    }
+    Ok(wall)
+}
+
+/// The artery participant.
+pub struct ArteryParticipant {
+    params: Params,
+    wall: Option<Wall>,
+    lumen_nodes: Vec<usize>,
+    state: State,
+    next: State,
+    out_dir: PathBuf,
+    writer: Option<(Tessellation, XdmfWriter)>,
+    last_info: usize,
+}
+
+impl ArteryParticipant {
+    /// From the participant's configuration.
+    ///
+    /// # Errors
+    /// Bad parameters (the field is named).
+    pub fn new(cfg: &Configure) -> SolverResult<Self> {
+        let params: Params = toml::from_str(&cfg.params_toml)
+            .map_err(|e| format!("artery parameters: {}", e.message()))?;
+        Ok(Self {
+            params,
+            wall: None,
+            lumen_nodes: Vec::new(),
+            state: State::zeros(0),
+            next: State::zeros(0),
+            out_dir: PathBuf::from(&cfg.out_dir),
+            writer: None,
+            last_info: 0,
+        })
+    }
+
+    fn wall(&mut self) -> &mut Wall {
+        self.wall.as_mut().expect("initialized")
+    }
+
+    fn write_outputs(
+        &self,
+        st: &State,
+        prev: Option<&State>,
+        alpha_f: f64,
+        outputs: &mut Outputs<'_, '_>,
+    ) -> SolverResult<()> {
+        let lerp = |a: &[f64], b: Option<&[f64]>, i: usize| match b {
+            Some(p) => p[i] + alpha_f * (a[i] - p[i]),
+            None => a[i],
+        };
+        let wall = self.wall.as_ref().expect("initialized");
+        let (pts, _) = wall.mesh().global_points();
+        for k in 0..outputs.len() {
+            let name = outputs_name(outputs, k);
+            let out = outputs.at(k);
+            match name.as_str() {
+                "lumen_displacement" | "lumen_velocity" => {
+                    let f: &[f64] = if name == "lumen_displacement" {
+                        &st.u
+                    } else {
+                        &st.v
+                    };
+                    let pf = prev.map(|p| {
+                        if name == "lumen_displacement" {
+                            &p.u[..]
+                        } else {
+                            &p.v[..]
+                        }
+                    });
+                    for (j, &g) in self.lumen_nodes.iter().enumerate() {
+                        for c in 0..3 {
+                            out[3 * j + c] = lerp(f, pf, 3 * g + c);
+                        }
+                    }
+                }
+                "lumen_stretch" => {
+                    let mut s = 0.0;
+                    for &g in &self.lumen_nodes {
+                        let x = pts[g][0] + lerp(&st.u, prev.map(|p| &p.u[..]), 3 * g);
+                        let y = pts[g][1] + lerp(&st.u, prev.map(|p| &p.u[..]), 3 * g + 1);
+                        s += x.hypot(y) / pts[g][0].hypot(pts[g][1]);
+                    }
+                    out[0] = s / self.lumen_nodes.len() as f64;
+                }
+                other => return Err(format!("artery: unknown output `{other}`").into()),
+            }
+        }
+        Ok(())
+    }
+
+    fn write_results(&mut self, t: f64) -> Result<(), ArteryError> {
+        let wall = self.wall.as_ref().expect("initialized");
+        if self.writer.is_none() {
+            let tess = Tessellation::volume(wall.mesh(), 2);
+            let (pts, _) = wall.mesh().global_points();
+            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+            let mut geom = Vec::new();
+            tess.sample(&flat, 3, &mut geom);
+            let w = XdmfWriter::create(&self.out_dir, "artery", &tess, &geom)?;
+            self.writer = Some((tess, w));
+        }
+        let (pts, _) = wall.mesh().global_points();
+        let moved: Vec<f64> = pts
+            .iter()
+            .flatten()
+            .zip(&self.state.u)
+            .map(|(x, d)| x + d)
+            .collect();
+        let (vm, pr) = lumped_stresses(wall, &self.state.u)?;
+        let (tess, w) = self.writer.as_mut().expect("created");
+        let mut geom = Vec::new();
+        tess.sample(&moved, 3, &mut geom);
+        let (mut d, mut v, mut s1, mut s3) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        tess.sample(&self.state.u, 3, &mut d);
+        tess.sample(&self.state.v, 3, &mut v);
+        tess.sample(&vm, 1, &mut s1);
+        tess.sample(&pr, 3, &mut s3);
+        w.write_step(
+            t,
+            Some(&geom),
+            &[
+                ("displacement", 3, &d),
+                ("velocity", 3, &v),
+                ("von_mises", 1, &s1),
+                ("principal_stress", 3, &s3),
+            ],
+        )?;
+        Ok(())
+    }
+}
+
+fn outputs_name(outputs: &Outputs<'_, '_>, k: usize) -> String {
+    outputs.name(k).to_string()
+}
+
+/// Von Mises and principal Cauchy stresses at the quadrature points, lumped onto the control
+/// points: c_a = Σ_q Rₐ w_q σ_q / Σ_q Rₐ w_q.
+///
+/// # Errors
+/// An inverted element.
+pub fn lumped_stresses(wall: &Wall, u: &[f64]) -> Result<(Vec<f64>, Vec<f64>), ArteryError> {
+    let n = wall.mesh().num_global();
+    let (mut vm, mut pr, mut wsum) = (vec![0.0; n], vec![0.0; 3 * n], vec![0.0; n]);
+    let mat = wall.material();
+    let s0 = wall.prestress();
+    wall.for_each_point(u, |node_vals, nodes, w, f, q| {
+        let sigma = mat.cauchy(f, &s0[q]);
+        let v = von_mises(&sigma);
+        let p = principal(&sigma);
+        for (r, &g) in node_vals.iter().zip(nodes) {
+            wsum[g] += r * w;
+            vm[g] += r * w * v;
+            for c in 0..3 {
+                pr[3 * g + c] += r * w * p[c];
+            }
+        }
+    })?;
+    for g in 0..n {
+        if wsum[g] > 0.0 {
+            vm[g] /= wsum[g];
+            for c in 0..3 {
+                pr[3 * g + c] /= wsum[g];
+            }
+        }
+    }
+    Ok((vm, pr))
+}
+
+impl Subsolver for ArteryParticipant {
+    fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        let wall = build_wall(&self.params, std::path::Path::new(&cfg.case_dir))?;
+        self.lumen_nodes = wall.mesh().boundary_nodes(&self.params.lumen)?;
+        let n = wall.num_dofs();
+        self.state = State::zeros(n);
+        self.next = State::zeros(n);
+        self.wall = Some(wall);
+        let nl = 3 * self.lumen_nodes.len();
+        let mut decl = Vec::new();
+        for name in &cfg.inputs {
+            let len = match name.as_str() {
+                "pressure" => 1,
+                "lumen_force" => nl,
+                other => {
+                    return Err(format!(
+                        "artery: input `{other}` is not one it reads (pressure, lumen_force)"
+                    )
+                    .into());
+                }
+            };
+            decl.push(FieldDecl {
+                name: name.clone(),
+                len: Some(len),
+            });
+        }
+        for name in &cfg.outputs {
+            let len = match name.as_str() {
+                "lumen_displacement" | "lumen_velocity" => nl,
+                "lumen_stretch" => 1,
+                other => {
+                    return Err(format!(
+                        "artery: output `{other}` is not one it writes (lumen_displacement, lumen_velocity, lumen_stretch)"
+                    )
+                    .into());
+                }
+            };
+            decl.push(FieldDecl {
+                name: name.clone(),
+                len: Some(len),
+            });
+        }
+        if self.params.output_every > 0 {
+            std::fs::create_dir_all(&self.out_dir)?;
+            self.write_results(0.0)?;
+        }
+        Ok(decl)
+    }
+
+    fn initial_outputs(&mut self, outputs: &mut Outputs<'_, '_>) -> SolverResult<()> {
+        let st = self.state.clone();
+        self.write_outputs(&st, None, 1.0, outputs)
+    }
+
+    fn predict(&mut self, step: &StepInfo) -> SolverResult<()> {
+        self.next = predict(&self.state, step.dt, step.alpha);
+        Ok(())
+    }
+
+    fn solve(
+        &mut self,
+        step: &StepInfo,
+        iteration: u32,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_, '_>,
+    ) -> SolverResult<()> {
+        let mut loads = Loads::default();
+        let n = self.state.u.len();
+        let lumen = self.params.lumen.clone();
+        let mut nodal = None;
+        for k in 0..inputs.len() {
+            let data = inputs.at(k);
+            if data.iter().any(|x| !x.is_finite()) {
+                return Err(format!(
+                    "artery: input {k} holds a non-finite value at step {}",
+                    step.step
+                )
+                .into());
+            }
+        }
+        if let Ok(p) = inputs.get("pressure") {
+            loads.pressure.push((lumen, p[0]));
+        }
+        if let Ok(f) = inputs.get("lumen_force") {
+            let mut full = vec![0.0; n];
+            for (j, &g) in self.lumen_nodes.iter().enumerate() {
+                for c in 0..3 {
+                    full[3 * g + c] = f[3 * j + c];
+                }
+            }
+            nodal = Some(full);
+        }
+        loads.nodal = nodal;
+        // Every coupling iteration restarts from the prediction: outputs depend on inputs only.
+        let mut next = predict(&self.state, step.dt, step.alpha);
+        let prev = self.state.clone();
+        let info = self
+            .wall()
+            .step(
+                &prev,
+                &mut next,
+                step.dt,
+                step.alpha,
+                &loads,
+                &NewtonParams::default(),
+            )
+            .map_err(|e| {
+                format!(
+                    "artery at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
+                    step.step, step.t
+                )
+            })?;
+        self.last_info = info.residuals.len();
+        self.next = next;
+        let nx = self.next.clone();
+        self.write_outputs(&nx, Some(&prev), step.alpha.alpha_f, outputs)
+    }
+
+    fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.state = self.next.clone();
+        if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)
+        {
+            self.write_results(step.t_end())?;
+        }
+        let max = self
+            .state
+            .u
+            .chunks(3)
+            .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+            .fold(0.0, f64::max);
+        Ok(vec![
+            Quantity {
+                name: "artery_max_displacement".into(),
+                value: max,
+            },
+            Quantity {
+                name: "artery_newton_iterations".into(),
+                value: self.last_info as f64,
+            },
+        ])
+    }
+
+    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+        Ok(bincode::serde::encode_to_vec(
+            &self.state,
+            bincode::config::standard(),
+        )?)
+    }
+
+    fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
+        let (st, _): (State, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
+        if st.u.len() != self.state.u.len() {
+            return Err(format!(
+                "artery checkpoint of {} dofs; this wall has {}",
+                st.u.len(),
+                self.state.u.len()
+            )
+            .into());
+        }
+        self.state = st;
+        Ok(())
+    }
+}
