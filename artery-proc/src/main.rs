@@ -1,4 +1,11 @@
 //! `artery-proc`: started by `valsalva run`; see the library docs.
+//!
+//! `artery-proc verify [CHECK…] [--quick] [--json]` runs the artery's verification checks
+//! standalone (all by default; `valsalva verify` calls it).
 fn main() -> std::process::ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("verify") {
+        return artery_proc::verify::main(&args[2..]);
+    }
     protocol::process::main("artery-proc", &mut artery_proc::build)
 }

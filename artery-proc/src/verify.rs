@@ -81,6 +81,56 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ArteryError> {
     }
 }
 
+/// `artery-proc verify [CHECK…] [--quick] [--json]`: runs the checks, prints a table (or one
+/// JSON array of [`Check`]s), exits non-zero if one fails or errs.
+pub fn main(args: &[String]) -> std::process::ExitCode {
+    let quick = args.iter().any(|a| a == "--quick");
+    let json = args.iter().any(|a| a == "--json");
+    let names: Vec<&str> = args
+        .iter()
+        .filter(|a| !a.starts_with("--"))
+        .map(String::as_str)
+        .collect();
+    let names = if names.is_empty() {
+        CHECKS.to_vec()
+    } else {
+        names
+    };
+    let mut rows = Vec::new();
+    let mut failed = false;
+    for name in names {
+        match run(name, quick) {
+            Ok(r) => rows.extend(r),
+            Err(e) => {
+                eprintln!("artery-proc verify {name}: {e}");
+                failed = true;
+            }
+        }
+    }
+    failed |= rows.iter().any(|r| !r.pass);
+    if json {
+        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
+    } else {
+        for r in &rows {
+            println!(
+                "{:<10} {:<70} {:>14.6e} {:>14.6e} {:>10.3e} {:>9.1e} {}",
+                r.case,
+                r.quantity,
+                r.computed,
+                r.reference,
+                r.error,
+                r.tolerance,
+                if r.pass { "pass" } else { "FAIL" }
+            );
+        }
+    }
+    if failed {
+        std::process::ExitCode::FAILURE
+    } else {
+        std::process::ExitCode::SUCCESS
+    }
+}
+
 /// A thick tube a ≤ r ≤ b, quadratic, `nr` × `nt` (per 90° patch) × `nz` elements.
 pub fn tube(a: f64, b: f64, length: f64, nr: usize, nt: usize, nz: usize) -> Multipatch {
     ring_tube(a, b, length)

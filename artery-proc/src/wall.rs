@@ -168,6 +168,7 @@ pub struct Wall {
     chol: Option<Cholesky>,
     lu: Option<SparseLu>,
     mode: Mode,
+    last_info: NewtonInfo,
 }
 
 impl Wall {
@@ -225,6 +226,7 @@ impl Wall {
             chol: None,
             lu: None,
             mode: Mode::Parallel,
+            last_info: NewtonInfo::default(),
         };
         wall.set_constraints(constraints)?;
         Ok(wall)
@@ -484,6 +486,39 @@ impl Wall {
         self.newton(u, loads, params, Time::Static)
     }
 
+    /// One Newton iteration of a generalized-α step (assembly, linear solve, update of
+    /// `next.u`), whether or not it converges: for profiling.
+    ///
+    /// # Errors
+    /// Element and linear-solver errors.
+    pub fn step_iteration(
+        &mut self,
+        prev: &State,
+        next: &mut State,
+        dt: f64,
+        alpha: GenAlpha,
+        loads: &Loads,
+    ) -> Result<NewtonInfo, ArteryError> {
+        let params = NewtonParams {
+            max_iterations: 1,
+            rtol: 0.0,
+            atol: 0.0,
+            dtol: 0.0,
+        };
+        match self.newton(
+            &mut next.u,
+            loads,
+            &params,
+            Time::Dynamic { prev, dt, alpha },
+        ) {
+            Err(ArteryError::Newton { residuals, .. }) => Ok(NewtonInfo {
+                residuals,
+                ..self.last_info.clone()
+            }),
+            other => other,
+        }
+    }
+
     /// One generalized-α step from `prev` to `next` (its `u` holds the initial guess, e.g.
     /// [`predict`]); `loads` act at n+αf. On success `next.v` and `next.a` are updated.
     ///
@@ -573,6 +608,7 @@ impl Wall {
                 return Ok(info);
             }
         }
+        self.last_info = info.clone();
         Err(ArteryError::Newton {
             iterations: params.max_iterations,
             residuals: info.residuals,

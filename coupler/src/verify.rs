@@ -11,6 +11,7 @@
 //! | `spring-chain-damping` | ρ∞ = 0.5: the decay per step of the highest mode equals the spectral radius of the method |
 //! | `dal-masses` | the multiplier tends to the constraint force and the velocity mismatch shrinks as Δt is halved |
 //! | `elastic-tube-1d` | IQN-ILS needs at most 8.6 coupling iterations per window (preCICE 3.4.1); plain Dirichlet–Neumann diverges |
+//! | `artery-*` | the artery's standalone checks (`artery-proc verify`: Lamé, finite inflation, sliding ends, prestress, breathing mode) |
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -114,6 +115,11 @@ pub const CHECKS: &[&str] = &[
     "spring-chain-damping",
     "dal-masses",
     "elastic-tube-1d",
+    "artery-lame",
+    "artery-inflation",
+    "artery-sliding",
+    "artery-prestress",
+    "artery-breathing",
 ];
 
 /// Runs one check.
@@ -127,11 +133,63 @@ pub fn check(name: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         "spring-chain-damping" => chain_damping(quick, s),
         "dal-masses" => dal(quick, s),
         "elastic-tube-1d" => tube(quick, s),
+        n if n.starts_with("artery-") => physics("artery", &n["artery-".len()..], quick, s),
         _ => Err(format!(
             "unknown check `{name}`; the checks are {}",
             CHECKS.join(", ")
         )),
     }
+}
+
+/// A standalone physics check, run by its program (`<role>-proc verify CHECK --json`) so that the
+/// coupler links no solver.
+fn physics(role: &str, check: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
+    let name = format!("{role}-proc");
+    let dirs = s.bin_dir.clone().into_iter().chain(
+        std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(Path::to_path_buf)),
+    );
+    let program = dirs
+        .map(|d| d.join(&name))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| PathBuf::from(&name));
+    let mut cmd = std::process::Command::new(&program);
+    cmd.arg("verify").arg(check).arg("--json");
+    if quick {
+        cmd.arg("--quick");
+    }
+    let out = cmd
+        .output()
+        .map_err(|e| format!("{}: {e}", program.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<serde_json::Value> = serde_json::from_str(text.trim()).map_err(|e| {
+        format!(
+            "{} verify {check}: no result ({e}); stderr: {}",
+            program.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        )
+    })?;
+    if rows.is_empty() && !out.status.success() {
+        return Err(format!(
+            "{} verify {check}: {}",
+            program.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    Ok(rows
+        .iter()
+        .map(|r| Row {
+            case: format!("{role}-{}", r["case"].as_str().unwrap_or(check)),
+            quantity: r["quantity"].as_str().unwrap_or("").to_string(),
+            computed: f(r, "computed"),
+            reference: f(r, "reference"),
+            rel_error: f(r, "error"),
+            tolerance: f(r, "tolerance"),
+            pass: r["pass"].as_bool().unwrap_or(false),
+        })
+        .collect())
 }
 
 fn ok(r: Result<Summary, (String, Summary)>) -> Result<Summary, String> {
