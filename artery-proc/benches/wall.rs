@@ -13,8 +13,9 @@ use artery_proc::verify::{MMHG, chung_hulbert, tube};
 use artery_proc::wall::{Constraint, Loads, State, Wall, predict};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
-fn paper_wall(constraints: &[Constraint]) -> Wall {
-    let mesh = tube(1.3, 1.55, 10.0, 2, 18, 62);
+/// 4 patches × `around` × 2 radial × `axial` = 8,928 elements for (18, 62) and (9, 124).
+fn paper_wall(constraints: &[Constraint], around: usize, axial: usize) -> Wall {
+    let mesh = tube(1.3, 1.55, 10.0, 2, around, axial);
     let mat = NeoHookean::from_young_poisson(1e7, 0.45).unwrap();
     Wall::new(mesh, mat, 1.0, 1e4, constraints).unwrap()
 }
@@ -40,7 +41,7 @@ fn peak_rss_mib() -> f64 {
 }
 
 fn newton(c: &mut Criterion) {
-    let mut wall = paper_wall(&sliding());
+    let mut wall = paper_wall(&sliding(), 18, 62);
     println!(
         "wall: {} elements, {} dofs",
         wall.num_elements(),
@@ -93,7 +94,8 @@ fn prestress(_c: &mut Criterion) {
     let mut cons = sliding();
     cons.push(Constraint::Symmetry { axis: 0, at: 0.0 });
     cons.push(Constraint::Symmetry { axis: 1, at: 0.0 });
-    let mut wall = paper_wall(&cons);
+    // An odd count around puts control points on the symmetry planes.
+    let mut wall = paper_wall(&cons, 9, 124);
     let loads = Loads {
         pressure: vec![("inner".into(), 100.0 * MMHG)],
         ..Loads::default()

@@ -31,9 +31,11 @@
 //!
 //! # Linear solves
 //! The symmetric part (all but the follower pressure) is factored by sparse Cholesky with its
-//! symbolic analysis kept for the whole run; with pressure loads GMRES on the full tangent is
-//! preconditioned by that factor (a few iterations), so Newton stays consistent. If the
-//! symmetric part is not positive definite the full tangent goes to sparse LU.
+//! symbolic analysis kept for the whole run. The factor is reused across Newton iterations and
+//! time steps as the preconditioner of GMRES on the current full tangent (solved to 1e-12, so
+//! Newton stays consistent and converges quadratically); when GMRES needs more than 12
+//! iterations the next solve refactors. If the symmetric part is not positive definite the full
+//! tangent goes to sparse LU.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Mutex;
@@ -169,7 +171,14 @@ pub struct Wall {
     lu: Option<SparseLu>,
     mode: Mode,
     last_info: NewtonInfo,
+    /// The Cholesky factor is of the current tangent.
+    fresh: bool,
+    /// Refactor at the next solve.
+    refactor: bool,
 }
+
+/// GMRES iterations with a stale factor beyond which the next solve refactors.
+const REFACTOR_AFTER: usize = 12;
 
 impl Wall {
     /// A wall on `mesh` (reference configuration) of density `rho` (g/cm³) and mass-proportional
@@ -227,6 +236,8 @@ impl Wall {
             lu: None,
             mode: Mode::Parallel,
             last_info: NewtonInfo::default(),
+            fresh: false,
+            refactor: false,
         };
         wall.set_constraints(constraints)?;
         Ok(wall)
@@ -627,35 +638,47 @@ impl Wall {
         has_p: bool,
     ) -> Result<usize, ArteryError> {
         if self.lu.is_none() {
-            let ok = match &mut self.chol {
-                Some(c) => c.factor(&self.k).is_ok(),
-                None => match Cholesky::new(&self.k) {
-                    Ok(c) => {
-                        self.chol = Some(c);
-                        true
-                    }
-                    Err(_) => false,
-                },
-            };
+            // Factor when there is no factor yet or the last solve asked for a fresh one;
+            // otherwise the factor of an earlier tangent preconditions GMRES on this one (the
+            // Newton step stays that of the current tangent, to GMRES's tolerance).
+            let mut ok = true;
+            if self.chol.is_none() || self.refactor {
+                ok = self.factor_symmetric();
+            }
             if ok {
-                let chol = self.chol.as_ref().expect("factored");
-                if !has_p {
-                    x.copy_from_slice(b);
-                    chol.solve_in_place(x);
+                for attempt in 0..2 {
+                    let chol = self.chol.as_ref().expect("factored");
+                    if self.fresh && !has_p {
+                        x.copy_from_slice(b);
+                        chol.solve_in_place(x);
+                        iga::clear_upper_simd_state();
+                        return Ok(0);
+                    }
+                    let op = SumOp(&self.k, &self.kp);
+                    let pre = CholPre(chol);
+                    let mut gmres = Gmres::new(GmresParams {
+                        restart: 40,
+                        rtol: 1e-12,
+                        atol: 0.0,
+                        max_iter: 80,
+                    });
+                    x.iter_mut().for_each(|v| *v = 0.0);
+                    let res = gmres.solve(&op, &pre, b, x);
                     iga::clear_upper_simd_state();
-                    return Ok(0);
+                    match res {
+                        Ok(info) => {
+                            // A slowing preconditioner is refreshed at the next solve.
+                            self.refactor = info.iterations > REFACTOR_AFTER;
+                            return Ok(info.iterations);
+                        }
+                        Err(e) if self.fresh || attempt == 1 => return Err(e.into()),
+                        Err(_) => {
+                            if !self.factor_symmetric() {
+                                break;
+                            }
+                        }
+                    }
                 }
-                let op = SumOp(&self.k, &self.kp);
-                let pre = CholPre(chol);
-                let mut gmres = Gmres::new(GmresParams {
-                    restart: 30,
-                    rtol: 1e-12,
-                    atol: 0.0,
-                    max_iter: 200,
-                });
-                let info = gmres.solve(&op, &pre, b, x)?;
-                iga::clear_upper_simd_state();
-                return Ok(info.iterations);
             }
         }
         // Indefinite symmetric part (or a previous fallback): LU of the full tangent.
@@ -671,6 +694,24 @@ impl Wall {
         self.lu.as_ref().expect("factored").solve_in_place(x);
         iga::clear_upper_simd_state();
         Ok(0)
+    }
+
+    /// Cholesky of the current symmetric part; false if it is not positive definite.
+    fn factor_symmetric(&mut self) -> bool {
+        let ok = match &mut self.chol {
+            Some(c) => c.factor(&self.k).is_ok(),
+            None => match Cholesky::new(&self.k) {
+                Ok(c) => {
+                    self.chol = Some(c);
+                    true
+                }
+                Err(_) => false,
+            },
+        };
+        iga::clear_upper_simd_state();
+        self.fresh = ok;
+        self.refactor = false;
+        ok
     }
 
     /// Residual R (into `r`) and the tangents (into `self.k`, `self.kp`) at the iterate `u`
@@ -718,6 +759,7 @@ impl Wall {
         };
         self.asm
             .assemble(&self.mesh, &kernel, Some(&mut self.k), Some(r), self.mode)?;
+        self.fresh = false;
         if let Some((patch, element, det)) = *bad.lock().expect("no panics while held") {
             return Err(ArteryError::Inverted {
                 patch,
