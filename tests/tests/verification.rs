@@ -54,3 +54,14 @@ fn dal_multiplier_converges() {
 fn elastic_tube_iqn_ils_beats_precice_and_plain_dn_diverges() {
     assert_check("elastic-tube-1d");
 }
+
+/// `valsalva verify artery-*` reaches the artery's checks through `artery-proc verify --json`.
+#[test]
+fn artery_checks_run_through_the_artery_program() {
+    let rows = coupler::verify::check("artery-lame", true, &verify_setup("artery-lame")).unwrap();
+    assert_eq!(rows.len(), 3, "u_r(a), u_r(b), σ_θθ(a)");
+    for r in &rows {
+        assert!(r.case == "artery-lame" && r.pass, "{r:?}");
+        assert!(r.rel_error < r.tolerance, "{r:?}");
+    }
+}
