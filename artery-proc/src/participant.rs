@@ -23,8 +23,10 @@
 //! kind = "sliding"                     # clamped | sliding | symmetry | displacement
 //! face = "inlet"
 //! ```
-//! Inputs: `pressure` (one value, a uniform follower pressure on the lumen face, dyn/cm²) and
-//! `lumen_force` (consistent nodal forces on the lumen nodes, 3 per node, dyn). Outputs at
+//! Inputs: `pressure` (one value, a uniform follower pressure on the lumen face, dyn/cm²),
+//! `lumen_force` (consistent nodal forces on the lumen nodes, 3 per node, dyn) and, with
+//! `attachment = [[x, y, z], …]` points inside the wall, `attachment_force` (penalty reactions
+//! of the leaflets there, 3 per point, dyn). Outputs also `attachment_displacement`. Outputs at
 //! n+αf: `lumen_displacement`, `lumen_velocity` (3 per lumen node), `lumen_stretch` (mean
 //! of |x|/|X| over the lumen control points, distances from the z axis: the circumferential
 //! stretch of a tube, exact for an axisymmetric state). Results: `artery.h5`/`artery.xdmf` with
@@ -42,7 +44,7 @@ use crate::ArteryError;
 use crate::material::{NeoHookean, principal, von_mises};
 use crate::prestress::read_prestress;
 use crate::verify::tube;
-use crate::wall::{Constraint, Loads, NewtonParams, State, Wall, predict};
+use crate::wall::{Attachment, Constraint, Loads, NewtonParams, State, Wall, predict};
 
 /// The participant's parameters.
 #[derive(Clone, Debug, Deserialize)]
@@ -71,6 +73,9 @@ pub struct Params {
     /// Constraints.
     #[serde(default)]
     pub constraint: Vec<ConstraintSpec>,
+    /// Leaflet attachment points inside the wall (reference coordinates, cm).
+    #[serde(default)]
+    pub attachment: Vec<[f64; 3]>,
 }
 
 fn one() -> f64 {
@@ -217,6 +222,7 @@ pub struct ArteryParticipant {
     out_dir: PathBuf,
     writer: Option<(Tessellation, XdmfWriter)>,
     last_info: usize,
+    attachment: Option<Attachment>,
 }
 
 impl ArteryParticipant {
@@ -236,6 +242,7 @@ impl ArteryParticipant {
             out_dir: PathBuf::from(&cfg.out_dir),
             writer: None,
             last_info: 0,
+            attachment: None,
         })
     }
 
@@ -287,6 +294,21 @@ impl ArteryParticipant {
                         s += x.hypot(y) / pts[g][0].hypot(pts[g][1]);
                     }
                     out[0] = s / self.lumen_nodes.len() as f64;
+                }
+                "attachment_displacement" => {
+                    let att = self.attachment.as_ref().expect("declared with attachment");
+                    let mut cur = vec![0.0; out.len()];
+                    att.displacement(&st.u, &mut cur);
+                    match prev {
+                        Some(p) => {
+                            let mut old = vec![0.0; out.len()];
+                            att.displacement(&p.u, &mut old);
+                            for i in 0..out.len() {
+                                out[i] = old[i] + alpha_f * (cur[i] - old[i]);
+                            }
+                        }
+                        None => out.copy_from_slice(&cur),
+                    }
                 }
                 other => return Err(format!("artery: unknown output `{other}`").into()),
             }
@@ -376,6 +398,10 @@ impl Subsolver for ArteryParticipant {
     fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let wall = build_wall(&self.params, std::path::Path::new(&cfg.case_dir))?;
         self.lumen_nodes = wall.mesh().boundary_nodes(&self.params.lumen)?;
+        if !self.params.attachment.is_empty() {
+            self.attachment = Some(wall.attach(&self.params.attachment)?);
+        }
+        let na = 3 * self.params.attachment.len();
         let n = wall.num_dofs();
         self.state = State::zeros(n);
         self.next = State::zeros(n);
@@ -386,9 +412,11 @@ impl Subsolver for ArteryParticipant {
             let len = match name.as_str() {
                 "pressure" => 1,
                 "lumen_force" => nl,
+                "attachment_force" if na > 0 => na,
                 other => {
                     return Err(format!(
-                        "artery: input `{other}` is not one it reads (pressure, lumen_force)"
+                        "artery: input `{other}` is not one it reads (pressure, lumen_force, \
+                         attachment_force with `attachment` points)"
                     )
                     .into());
                 }
@@ -402,6 +430,7 @@ impl Subsolver for ArteryParticipant {
             let len = match name.as_str() {
                 "lumen_displacement" | "lumen_velocity" => nl,
                 "lumen_stretch" => 1,
+                "attachment_displacement" if na > 0 => na,
                 other => {
                     return Err(format!(
                         "artery: output `{other}` is not one it writes (lumen_displacement, lumen_velocity, lumen_stretch)"
@@ -463,6 +492,10 @@ impl Subsolver for ArteryParticipant {
                 }
             }
             nodal = Some(full);
+        }
+        if let (Ok(f), Some(att)) = (inputs.get("attachment_force"), &self.attachment) {
+            let full = nodal.get_or_insert_with(|| vec![0.0; n]);
+            att.add_forces(f, full);
         }
         loads.nodal = nodal;
         // Every coupling iteration restarts from the prediction: outputs depend on inputs only.

@@ -176,3 +176,27 @@ pub fn read_prestress(
         .map(|c| [c[0], c[1], c[2], c[3], c[4], c[5]])
         .collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prestress_file_round_trips_and_refuses_another_mesh() {
+        let dir = std::env::temp_dir().join(format!("vs-prestress-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s0.h5");
+        let s0: Vec<Sym> = (0..54)
+            .map(|q| std::array::from_fn(|k| (q * 6 + k) as f64 * 1.25e3 - 7.0))
+            .collect();
+        write_prestress(&path, &s0, 2).unwrap();
+        assert_eq!(read_prestress(&path, 54, 2).unwrap(), s0);
+        let err = read_prestress(&path, 81, 3).unwrap_err().to_string();
+        assert!(err.contains("this wall has 81 points"), "{err}");
+        let err = read_prestress(&dir.join("none.h5"), 54, 2)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("none.h5"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

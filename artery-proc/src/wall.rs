@@ -935,6 +935,77 @@ impl Wall {
     }
 }
 
+/// Reference points inside the wall (the leaflet attachment, eq. 12), located once: the wall
+/// displacement there is y(X_k) = Σₐ Rₐ(ξ_k) yₐ, and a penalty reaction F_k at X_k enters the
+/// wall as the consistent nodal forces fₐ = Rₐ(ξ_k) F_k (so Σₐ fₐ·yₐ = F_k·y(X_k)).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Attachment {
+    /// Per point: (global control points, basis values).
+    rows: Vec<(Vec<usize>, Vec<f64>)>,
+}
+
+impl Attachment {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// True without points.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The displacement `u` at the points into `out` (3 per point).
+    pub fn displacement(&self, u: &[f64], out: &mut [f64]) {
+        for (k, (nodes, vals)) in self.rows.iter().enumerate() {
+            for c in 0..3 {
+                out[3 * k + c] = nodes.iter().zip(vals).map(|(&g, r)| r * u[3 * g + c]).sum();
+            }
+        }
+    }
+
+    /// Adds the nodal forces of point forces `f` (3 per point, dyn) to `nodal`.
+    pub fn add_forces(&self, f: &[f64], nodal: &mut [f64]) {
+        for (k, (nodes, vals)) in self.rows.iter().enumerate() {
+            for (&g, r) in nodes.iter().zip(vals) {
+                for c in 0..3 {
+                    nodal[3 * g + c] += r * f[3 * k + c];
+                }
+            }
+        }
+    }
+}
+
+impl Wall {
+    /// Locates reference points in the wall (once, in the reference configuration).
+    ///
+    /// # Errors
+    /// [`ArteryError::Parameter`] naming the first point outside the wall.
+    pub fn attach(&self, points: &[[f64; 3]]) -> Result<Attachment, ArteryError> {
+        let loc = iga::locate::Locator::new(&self.mesh, iga::locate::LocateParams::default());
+        let mut rows = Vec::with_capacity(points.len());
+        for (k, x) in points.iter().enumerate() {
+            match loc.locate(*x) {
+                iga::locate::Location::Inside { patch, xi } => {
+                    let mut e = self.element_at(patch, xi);
+                    e.lo = xi;
+                    e.hi = xi;
+                    let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
+                    ev.compute(&self.mesh, &e)?;
+                    rows.push((ev.nodes().to_vec(), ev.values(0).to_vec()));
+                }
+                iga::locate::Location::Outside => {
+                    return Err(ArteryError::param(
+                        &format!("attachment[{k}]"),
+                        format!("the point {x:?} lies outside the wall"),
+                    ));
+                }
+            }
+        }
+        Ok(Attachment { rows })
+    }
+}
+
 /// A displacement field at one point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointEval {
@@ -1310,6 +1381,60 @@ mod tests {
             .zip(wall.k.values())
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         assert!(dk <= 1e-13 * scale, "{dk:e}");
+    }
+
+    /// Interpolation at attachment points reproduces a linear field; point forces give nodal
+    /// forces of the same resultant and the same work; an outside point is named.
+    #[test]
+    fn attachment_points_interpolate_and_spread_forces_consistently() {
+        let mat = NeoHookean::from_young_poisson(1e7, 0.45).unwrap();
+        let wall = Wall::new(tube(), mat, 1.0, 0.0, &[]).unwrap();
+        let pts = [[1.1, 0.2, 0.3], [-0.3, 1.2, 0.1], [0.0, -1.25, 0.55]];
+        let att = wall.attach(&pts).unwrap();
+        assert_eq!(att.len(), 3);
+        let (ctrl, _) = wall.mesh().global_points();
+        let lin = |x: [f64; 3]| {
+            [
+                0.1 + 0.2 * x[0] - 0.3 * x[2],
+                0.05 * x[1],
+                -0.4 + x[0] * 0.01,
+            ]
+        };
+        let u: Vec<f64> = ctrl.iter().flat_map(|p| lin(*p)).collect();
+        let mut d = vec![0.0; 9];
+        att.displacement(&u, &mut d);
+        for (k, p) in pts.iter().enumerate() {
+            let e = lin(*p);
+            for c in 0..3 {
+                assert!(
+                    (d[3 * k + c] - e[c]).abs() < 1e-12,
+                    "point {k}: {:?} vs {e:?}",
+                    &d[3 * k..3 * k + 3]
+                );
+            }
+        }
+        let f = [1.0, -2.0, 3.0, 0.5, 0.25, -1.0, 2.0, 0.0, 1.0];
+        let mut nodal = vec![0.0; wall.num_dofs()];
+        att.add_forces(&f, &mut nodal);
+        for c in 0..3 {
+            let total: f64 = nodal.iter().skip(c).step_by(3).sum();
+            let expect = f[c] + f[3 + c] + f[6 + c];
+            assert!(
+                (total - expect).abs() < 1e-12,
+                "resultant {c}: {total} vs {expect}"
+            );
+        }
+        let work_nodal: f64 = nodal.iter().zip(&u).map(|(a, b)| a * b).sum();
+        let work_points: f64 = f.iter().zip(&d).map(|(a, b)| a * b).sum();
+        assert!((work_nodal - work_points).abs() < 1e-12);
+        let err = wall
+            .attach(&[[1.1, 0.0, 0.3], [2.0, 0.0, 0.3]])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("attachment[1]") && err.contains("outside"),
+            "{err}"
+        );
     }
 
     #[test]
