@@ -264,7 +264,7 @@ impl ArteryParticipant {
         let wall = self.wall.as_ref().expect("initialized");
         let (pts, _) = wall.mesh().global_points();
         for k in 0..outputs.len() {
-            let name = outputs_name(outputs, k);
+            let name = outputs.name(k).to_string();
             let out = outputs.at(k);
             match name.as_str() {
                 "lumen_displacement" | "lumen_velocity" => {
@@ -355,10 +355,6 @@ impl ArteryParticipant {
         )?;
         Ok(())
     }
-}
-
-fn outputs_name(outputs: &Outputs<'_, '_>, k: usize) -> String {
-    outputs.name(k).to_string()
 }
 
 /// Von Mises and principal Cauchy stresses at the quadrature points, lumped onto the control

@@ -43,9 +43,10 @@ use std::sync::Mutex;
 use iga::assembly::{
     Assembler, Element, ElementEval, Kernel, Mode, SparseMatrix, apply_dirichlet, face_elements,
 };
-use iga::krylov::{Gmres, GmresParams, LinearOperator, Preconditioner};
+use iga::krylov::{Gmres, GmresParams, Preconditioner};
 use iga::multipatch::{Multipatch, PatchFace};
 use iga::solve::{Cholesky, SparseLu};
+use nalgebra::Vector3;
 use protocol::message::GenAlpha;
 
 use crate::ArteryError;
@@ -167,6 +168,8 @@ pub struct Wall {
     faces: BTreeMap<String, Vec<(PatchFace, Element)>>,
     k: SparseMatrix,
     kp: SparseMatrix,
+    /// k + kp after the constraints: the full tangent GMRES and LU see.
+    full: SparseMatrix,
     chol: Option<Cholesky>,
     lu: Option<SparseLu>,
     mode: Mode,
@@ -217,7 +220,7 @@ impl Wall {
             nq += (0..3).map(|d| p.knots()[d].degree() + 1).product::<usize>();
         }
         qp_offset.push(nq);
-        let (k, kp) = (asm.matrix(), asm.matrix());
+        let (k, kp, full) = (asm.matrix(), asm.matrix(), asm.matrix());
         let mut wall = Self {
             mesh,
             asm,
@@ -232,6 +235,7 @@ impl Wall {
             faces: BTreeMap::new(),
             k,
             kp,
+            full,
             chol: None,
             lu: None,
             mode: Mode::Parallel,
@@ -382,11 +386,6 @@ impl Wall {
         self.material
     }
 
-    /// The constrained dofs and their values.
-    pub fn constrained(&self) -> (&[usize], &[f64]) {
-        (&self.fixed, &self.fixed_value)
-    }
-
     /// Serial or parallel assembly.
     pub fn set_mode(&mut self, mode: Mode) {
         self.mode = mode;
@@ -428,23 +427,9 @@ impl Wall {
     /// [`ArteryError::Inverted`] at an element with det F ≤ 0.
     pub fn stress_at_points(&self, u: &[f64]) -> Result<Vec<Sym>, ArteryError> {
         let mut out = vec![[0.0; 6]; self.s0.len()];
-        let mut evs: Vec<Option<ElementEval>> = vec![None; self.mesh.patches().len()];
-        for (e, el) in self.asm.elements().iter().enumerate() {
-            let ev = evs[el.patch].get_or_insert_with(|| self.eval_for(el.patch));
-            ev.compute(&self.mesh, el)?;
-            for q in 0..ev.num_points() {
-                let f = deformation_gradient(ev, q, u);
-                let (j, _) = iga::assembly::det_inv(&f);
-                if !(j > 0.0 && j.is_finite()) {
-                    return Err(ArteryError::Inverted {
-                        patch: el.patch,
-                        element: el.span,
-                        det: j,
-                    });
-                }
-                out[self.qp_offset[e] + q] = self.material.stress(&right_cauchy_green(&f), None);
-            }
-        }
+        self.for_each_point(u, |_, _, _, f, q| {
+            out[q] = self.material.stress(&right_cauchy_green(f), None);
+        })?;
         Ok(out)
     }
 
@@ -452,7 +437,7 @@ impl Wall {
     /// displacement `u` (`point` indexes [`prestress`](Self::prestress)).
     ///
     /// # Errors
-    /// Spline errors.
+    /// [`ArteryError::Inverted`] at an element with det F ≤ 0; spline errors.
     pub fn for_each_point(
         &self,
         u: &[f64],
@@ -464,6 +449,14 @@ impl Wall {
             ev.compute(&self.mesh, el)?;
             for q in 0..ev.num_points() {
                 let fq = deformation_gradient(ev, q, u);
+                let (j, _) = iga::assembly::det_inv(&fq);
+                if !(j > 0.0 && j.is_finite()) {
+                    return Err(ArteryError::Inverted {
+                        patch: el.patch,
+                        element: el.span,
+                        det: j,
+                    });
+                }
                 f(
                     ev.values(q),
                     ev.nodes(),
@@ -607,6 +600,15 @@ impl Wall {
             r.iter_mut().for_each(|x| *x = -*x);
             apply_dirichlet(&mut self.k, &mut r, &self.fixed, &zeros);
             zero_rows_cols(&mut self.kp, &free);
+            for ((f, k), p) in self
+                .full
+                .values_mut()
+                .iter_mut()
+                .zip(self.k.values())
+                .zip(self.kp.values())
+            {
+                *f = k + p;
+            }
             du.iter_mut().for_each(|x| *x = 0.0);
             info.krylov_iterations += self.linear_solve(&r, &mut du, has_p)?;
             info.seconds.1 += t1.elapsed().as_secs_f64();
@@ -654,7 +656,6 @@ impl Wall {
                         iga::clear_upper_simd_state();
                         return Ok(0);
                     }
-                    let op = SumOp(&self.k, &self.kp);
                     let pre = CholPre(chol);
                     let mut gmres = Gmres::new(GmresParams {
                         restart: 40,
@@ -663,7 +664,7 @@ impl Wall {
                         max_iter: 80,
                     });
                     x.iter_mut().for_each(|v| *v = 0.0);
-                    let res = gmres.solve(&op, &pre, b, x);
+                    let res = gmres.solve(&self.full, &pre, b, x);
                     iga::clear_upper_simd_state();
                     match res {
                         Ok(info) => {
@@ -682,13 +683,9 @@ impl Wall {
             }
         }
         // Indefinite symmetric part (or a previous fallback): LU of the full tangent.
-        let mut full = self.k.clone();
-        for (v, p) in full.values_mut().iter_mut().zip(self.kp.values()) {
-            *v += p;
-        }
         match &mut self.lu {
-            Some(lu) => lu.factor(&full)?,
-            None => self.lu = Some(SparseLu::new(&full)?),
+            Some(lu) => lu.factor(&self.full)?,
+            None => self.lu = Some(SparseLu::new(&self.full)?),
         }
         x.copy_from_slice(b);
         self.lu.as_ref().expect("factored").solve_in_place(x);
@@ -829,69 +826,51 @@ impl Wall {
                     continue;
                 }
                 let jac = ev.jacobian(q);
-                let ta0 = [jac[0][a], jac[1][a], jac[2][a]];
-                let tb0 = [jac[0][b], jac[1][b], jac[2][b]];
-                let n0 = cross(ta0, tb0);
-                let len0 = dot(n0, n0).sqrt();
-                let sign = if dot(n0, ev.normal(q)) >= 0.0 {
+                let ta0 = Vector3::new(jac[0][a], jac[1][a], jac[2][a]);
+                let tb0 = Vector3::new(jac[0][b], jac[1][b], jac[2][b]);
+                let n0 = ta0.cross(&tb0);
+                let sign = if n0.dot(&Vector3::from(ev.normal(q))) >= 0.0 {
                     1.0
                 } else {
                     -1.0
                 };
-                let w = sign * ev.dx(q) / len0;
+                let pw = p * sign * ev.dx(q) / n0.norm();
                 let (mut ta, mut tb) = (ta0, tb0);
                 for (k, (g, &node)) in ev.gradients(q).iter().zip(&nodes).enumerate() {
-                    da[k] = dot(*g, ta0);
-                    db[k] = dot(*g, tb0);
-                    for c in 0..3 {
-                        ta[c] += u[3 * node + c] * da[k];
-                        tb[c] += u[3 * node + c] * db[k];
-                    }
+                    let g = Vector3::from(*g);
+                    da[k] = g.dot(&ta0);
+                    db[k] = g.dot(&tb0);
+                    let uk = Vector3::new(u[3 * node], u[3 * node + 1], u[3 * node + 2]);
+                    ta += uk * da[k];
+                    tb += uk * db[k];
                 }
-                let nda = cross(ta, tb);
-                let vals = ev.values(q);
-                for (ia, &ra) in vals.iter().enumerate() {
+                let nda = ta.cross(&tb);
+                // ∂(ta × tb)/∂y_bk = ∂_a R_b (e_k × tb) + ∂_b R_b (ta × e_k).
+                let d1: [Vector3<f64>; 3] =
+                    std::array::from_fn(|k| Vector3::ith(k, 1.0).cross(&tb));
+                let d2: [Vector3<f64>; 3] =
+                    std::array::from_fn(|k| ta.cross(&Vector3::ith(k, 1.0)));
+                for (ia, &ra) in ev.values(q).iter().enumerate() {
                     for i in 0..3 {
-                        fe[3 * ia + i] += p * w * ra * nda[i];
+                        fe[3 * ia + i] += pw * ra * nda[i];
                     }
                     for ib in 0..nl {
                         for k in 0..3 {
-                            let mut ek = [0.0; 3];
-                            ek[k] = 1.0;
-                            let d1 = cross(ek, tb);
-                            let d2 = cross(ta, ek);
+                            let dk = d1[k] * da[ib] + d2[k] * db[ib];
                             for i in 0..3 {
-                                ke[(3 * ia + i) * nd + 3 * ib + k] +=
-                                    p * w * ra * (da[ib] * d1[i] + db[ib] * d2[i]);
+                                ke[(3 * ia + i) * nd + 3 * ib + k] += pw * ra * dk[i];
                             }
                         }
                     }
                 }
             }
             self.asm
-                .add_local(Some(&mut self.kp), Some(r), &nodes, &ke, &fe);
-            self.asm
-                .add_local(None, Some(&mut f_only), &nodes, &[], &fe);
+                .add_local(Some(&mut self.kp), Some(&mut f_only), &nodes, &ke, &fe);
+        }
+        for (ri, fi) in r.iter_mut().zip(&f_only) {
+            *ri += fi;
         }
         Ok(f_only.iter().map(|x| x * x).sum())
-    }
-
-    /// Consistent nodal forces of a uniform pressure `p` on the reference face `face`
-    /// (−p N n dA; as the coupler hands a fluid traction over).
-    ///
-    /// # Errors
-    /// An unknown face; spline errors.
-    pub fn reference_pressure_forces(
-        &mut self,
-        face: &str,
-        p: f64,
-    ) -> Result<Vec<f64>, ArteryError> {
-        let fe = self.face_elements(face)?;
-        let mut r = vec![0.0; self.num_dofs()];
-        let zero = vec![0.0; self.num_dofs()];
-        self.pressure_load(&fe, p, &zero, &mut r)?;
-        r.iter_mut().for_each(|x| *x = -*x);
-        Ok(r)
     }
 
     /// A displacement field `u` at the parametric point `xi` of `patch`: reference position,
@@ -905,12 +884,7 @@ impl Wall {
         patch: usize,
         xi: [f64; 3],
     ) -> Result<PointEval, ArteryError> {
-        let mut e = self.element_at(patch, xi);
-        // A degenerate element [xi, xi] puts the single Gauss point on xi.
-        e.lo = xi;
-        e.hi = xi;
-        let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
-        ev.compute(&self.mesh, &e)?;
+        let ev = self.eval_at(patch, xi)?;
         let mut d = [0.0; 3];
         for (r, &node) in ev.values(0).iter().zip(ev.nodes()) {
             for c in 0..3 {
@@ -922,6 +896,17 @@ impl Wall {
             displacement: d,
             f: deformation_gradient(&ev, 0, u),
         })
+    }
+
+    /// Basis and geometry at the single parametric point `xi` of `patch` (a degenerate
+    /// element [xi, xi] puts the one Gauss point there).
+    fn eval_at(&self, patch: usize, xi: [f64; 3]) -> Result<ElementEval, ArteryError> {
+        let mut e = self.element_at(patch, xi);
+        e.lo = xi;
+        e.hi = xi;
+        let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
+        ev.compute(&self.mesh, &e)?;
+        Ok(ev)
     }
 
     fn element_at(&self, patch: usize, xi: [f64; 3]) -> Element {
@@ -987,11 +972,7 @@ impl Wall {
         for (k, x) in points.iter().enumerate() {
             match loc.locate(*x) {
                 iga::locate::Location::Inside { patch, xi } => {
-                    let mut e = self.element_at(patch, xi);
-                    e.lo = xi;
-                    e.hi = xi;
-                    let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
-                    ev.compute(&self.mesh, &e)?;
+                    let ev = self.eval_at(patch, xi)?;
                     rows.push((ev.nodes().to_vec(), ev.values(0).to_vec()));
                 }
                 iga::locate::Location::Outside => {
@@ -1069,34 +1050,6 @@ fn zero_rows_cols(m: &mut SparseMatrix, free: &[bool]) {
             if !free[j] || !free[ri[k]] {
                 vals[k] = 0.0;
             }
-        }
-    }
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-struct SumOp<'a>(&'a SparseMatrix, &'a SparseMatrix);
-
-impl LinearOperator for SumOp<'_> {
-    fn nrows(&self) -> usize {
-        self.0.nrows()
-    }
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        self.0.mul_vec(x, y);
-        let mut z = vec![0.0; y.len()];
-        self.1.mul_vec(x, &mut z);
-        for (a, b) in y.iter_mut().zip(&z) {
-            *a += b;
         }
     }
 }
@@ -1333,7 +1286,10 @@ mod tests {
             let mut r = vec![0.0; n];
             wall.residual_tangent(&u, &loads, time, &mut r).unwrap();
             let mut kd = vec![0.0; n];
-            SumOp(&wall.k, &wall.kp).apply(&dir, &mut kd);
+            let mut kpd = vec![0.0; n];
+            wall.k.mul_vec(&dir, &mut kd);
+            wall.kp.mul_vec(&dir, &mut kpd);
+            kd.iter_mut().zip(&kpd).for_each(|(a, b)| *a += b);
             let h = 1e-6;
             let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
             let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();

@@ -855,25 +855,52 @@ impl Assembler {
                 "matrix of another pattern"
             );
             assert_eq!(ke.len(), n * n, "element matrix size");
-            let cp = self.pattern.col_ptr();
-            for (b, &gb) in nodes.iter().enumerate() {
-                for (a, &ga) in nodes.iter().enumerate() {
-                    let pos = self.position(ga, gb);
-                    for cb in 0..nc {
-                        let col_len = cp[gb * nc + cb] - cp[gb * nc];
-                        for ca in 0..nc {
-                            m.values[pos + col_len + ca] += ke[(a * nc + ca) * n + b * nc + cb];
-                        }
+            // SAFETY: `m` is borrowed exclusively and has this pattern.
+            unsafe { self.scatter_matrix(m.values.as_mut_ptr(), nodes, ke) };
+        }
+        if let Some(v) = vector {
+            assert_eq!(fe.len(), n, "element vector size");
+            assert_eq!(v.len(), self.num_dofs(), "vector length");
+            // SAFETY: `v` is borrowed exclusively and has one entry per dof.
+            unsafe { self.scatter_vector(v.as_mut_ptr(), nodes, fe) };
+        }
+    }
+
+    /// Adds `ke` (row-major over the dofs of `nodes`) into the value array at `dst`.
+    ///
+    /// # Safety
+    /// `dst` points to the values of a matrix of this pattern that no other thread writes at
+    /// these nodes' entries meanwhile; every pair of `nodes` shares an element.
+    unsafe fn scatter_matrix(&self, dst: *mut f64, nodes: &[usize], ke: &[f64]) {
+        let nc = self.components;
+        let n = nodes.len() * nc;
+        let cp = self.pattern.col_ptr();
+        for (b, &gb) in nodes.iter().enumerate() {
+            for (a, &ga) in nodes.iter().enumerate() {
+                let pos = self.position(ga, gb);
+                for cb in 0..nc {
+                    let col_len = cp[gb * nc + cb] - cp[gb * nc];
+                    for ca in 0..nc {
+                        // SAFETY: within the pattern; exclusive per the caller.
+                        unsafe {
+                            *dst.add(pos + col_len + ca) += ke[(a * nc + ca) * n + b * nc + cb]
+                        };
                     }
                 }
             }
         }
-        if let Some(v) = vector {
-            assert_eq!(fe.len(), n, "element vector size");
-            for (a, &ga) in nodes.iter().enumerate() {
-                for ca in 0..nc {
-                    v[ga * nc + ca] += fe[a * nc + ca];
-                }
+    }
+
+    /// Adds `fe` (over the dofs of `nodes`) into the vector at `dst`.
+    ///
+    /// # Safety
+    /// `dst` has one entry per dof, and no other thread writes these nodes' entries meanwhile.
+    unsafe fn scatter_vector(&self, dst: *mut f64, nodes: &[usize], fe: &[f64]) {
+        let nc = self.components;
+        for (a, &ga) in nodes.iter().enumerate() {
+            for ca in 0..nc {
+                // SAFETY: in range; exclusive per the caller.
+                unsafe { *dst.add(ga * nc + ca) += fe[a * nc + ca] };
             }
         }
     }
@@ -911,28 +938,12 @@ impl Assembler {
         );
         let nodes = ev.nodes();
         if want.0 {
-            for (b, &gb) in nodes.iter().enumerate() {
-                for (a, &ga) in nodes.iter().enumerate() {
-                    let pos = self.position(ga, gb);
-                    for cb in 0..nc {
-                        let col_len =
-                            self.pattern.col_ptr()[gb * nc + cb] - self.pattern.col_ptr()[gb * nc];
-                        for ca in 0..nc {
-                            let v = local.ke[(a * nc + ca) * n + b * nc + cb];
-                            // SAFETY: within the pattern; exclusive per the caller.
-                            unsafe { *shared.matrix.add(pos + col_len + ca) += v };
-                        }
-                    }
-                }
-            }
+            // SAFETY: exclusive per the caller.
+            unsafe { self.scatter_matrix(shared.matrix, nodes, &local.ke) };
         }
         if want.1 {
-            for (a, &ga) in nodes.iter().enumerate() {
-                for ca in 0..nc {
-                    // SAFETY: as above.
-                    unsafe { *shared.vector.add(ga * nc + ca) += local.fe[a * nc + ca] };
-                }
-            }
+            // SAFETY: as above.
+            unsafe { self.scatter_vector(shared.vector, nodes, &local.fe) };
         }
         Ok(())
     }
