@@ -9,13 +9,18 @@
 //! - [`material`]: the strain energy of eq. 4, S of eq. 5 and its tangent ℂ;
 //! - [`wall`]: the discrete wall (weak form of eq. 3 written out there), constraints, follower
 //!   pressure, Newton with a consistent tangent, generalized-α steps;
-//! - [`prestress`]: the fixed-point procedure of eq. 6–7 for S₀ and its HDF5 storage.
+//! - [`prestress`]: the fixed-point procedure of eq. 6–7 for S₀ and its HDF5 storage;
+//! - [`participant`]: the case parameters (mesh: a ring tube or a geometry file), the fields,
+//!   the results, `artery-proc check` (what `valsalva check` asks);
+//! - [`tool`]: `artery-proc prestress` (what `valsalva prestress` runs): S₀ for a case's wall;
+//! - [`verify`]: the verification checks (`artery-proc verify`, `valsalva verify artery-*`).
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
 pub mod material;
 pub mod participant;
 pub mod prestress;
+pub mod tool;
 pub mod verify;
 pub mod wall;
 

@@ -13,12 +13,16 @@
 //! damping = 1e4                        # C_damp, 1/s
 //! lumen = "inner"                      # the face the fluid loads
 //! output_every = 10                    # steps between XDMF outputs (0: none)
-//! # prestress = "prestress.h5"         # S₀ from an earlier `prestress` run
-//! [participant.params.mesh]            # the ring tube (until geometry files exist)
+//! # prestress = "prestress.h5"         # S₀ from `valsalva prestress CASE --pressure 100 --out …`
+//! # attachment = [[x, y, z], …]        # leaflet attachment points inside the wall, cm
+//! [participant.params.mesh]            # a ring tube …
 //! inner_radius = 1.0
 //! outer_radius = 1.25
 //! length = 5.0
 //! elements = [2, 4, 10]                # radial, around per quarter, axial
+//! # file = "geometry.json"             # … or a volume of a geometry file (iga::io)
+//! # volume = "wall"
+//! # refine = { degree = 2, parts = [1, 2, 2] }
 //! [[participant.params.constraint]]
 //! kind = "sliding"                     # clamped | sliding | symmetry | displacement
 //! face = "inlet"
@@ -32,9 +36,15 @@
 //! stretch of a tube, exact for an axisymmetric state). Results: `artery.h5`/`artery.xdmf` with
 //! displacement, velocity, von Mises and principal Cauchy stresses (quadrature-point values
 //! lumped onto the control points, then sampled).
+//!
+//! `valsalva check` runs `artery-proc check` (see [`protocol::process`]): the mesh, the named
+//! faces of the constraints and the lumen, E and ν, the prestress file and the attachment
+//! points are checked, and a bad one is refused with its field named (`constraint[1].face`,
+//! `attachment[3]`, `mesh.volume`, …) before any run starts.
 
 use std::path::PathBuf;
 
+use iga::multipatch::Multipatch;
 use iga::output::{Tessellation, XdmfWriter};
 use protocol::message::{Configure, FieldDecl, Quantity, StepInfo};
 use protocol::{Inputs, Outputs, SolverResult, Subsolver};
@@ -91,18 +101,129 @@ fn ten() -> u64 {
     10
 }
 
-/// A ring tube mesh.
-#[derive(Clone, Debug, Deserialize)]
+/// The wall mesh: a ring tube built here, or a named volume of a geometry file
+/// ([`iga::io`]), optionally refined.
+///
+/// ```toml
+/// [participant.params.mesh]            # a ring tube
+/// inner_radius = 1.0
+/// outer_radius = 1.25
+/// length = 0.5
+/// elements = [2, 3, 1]                 # radial, around (per quarter), axial
+///
+/// [participant.params.mesh]            # or: a geometry file (e.g. from `valsalva design`)
+/// file = "design/geometry.json"
+/// volume = "wall"
+/// refine = { degree = 2, parts = [1, 2, 2] }
+/// ```
+#[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TubeMesh {
     /// a, cm.
-    pub inner_radius: f64,
+    pub inner_radius: Option<f64>,
     /// b, cm.
-    pub outer_radius: f64,
+    pub outer_radius: Option<f64>,
     /// Length, cm.
-    pub length: f64,
+    pub length: Option<f64>,
     /// Elements radial, around (per quarter), axial.
-    pub elements: [usize; 3],
+    pub elements: Option<[usize; 3]>,
+    /// Geometry file (relative to the case directory).
+    pub file: Option<PathBuf>,
+    /// The volume of the file (default `wall`).
+    pub volume: Option<String>,
+    /// Refinement of every patch of the file's volume.
+    pub refine: Option<Refine>,
+}
+
+/// Uniform refinement of a file's patches.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Refine {
+    /// Degree to elevate to (every direction; default: unchanged).
+    pub degree: Option<usize>,
+    /// Subdivisions of every knot span per direction (default 1).
+    #[serde(default = "ones")]
+    pub parts: [usize; 3],
+}
+
+fn ones() -> [usize; 3] {
+    [1; 3]
+}
+
+impl TubeMesh {
+    /// The mesh (files relative to `case_dir`).
+    ///
+    /// # Errors
+    /// Missing or contradictory fields, a bad file, naming the field.
+    pub fn build(&self, case_dir: &std::path::Path) -> Result<Multipatch, ArteryError> {
+        if let Some(file) = &self.file {
+            if self.inner_radius.is_some()
+                || self.outer_radius.is_some()
+                || self.length.is_some()
+                || self.elements.is_some()
+            {
+                return Err(ArteryError::param(
+                    "mesh",
+                    "give either `file` or the tube's inner_radius, outer_radius, length, elements"
+                        .into(),
+                ));
+            }
+            let path = case_dir.join(file);
+            let name = self.volume.as_deref().unwrap_or("wall");
+            let g = iga::io::GeometryFile::read(&path)
+                .map_err(|e| ArteryError::param("mesh.file", e.to_string()))?;
+            let mut mp = g.volume(name).map_err(|e| {
+                ArteryError::param("mesh.volume", format!("{}: {e}", path.display()))
+            })?;
+            if let Some(r) = self.refine {
+                if r.parts.contains(&0) {
+                    return Err(ArteryError::param(
+                        "mesh.refine.parts",
+                        "every count must be ≥ 1".into(),
+                    ));
+                }
+                mp = mp
+                    .refined_with(|p| {
+                        let have = mp.patches()[p].knots().each_ref().map(|k| k.degree());
+                        (r.degree.map_or(have, |d| [d; 3]), r.parts)
+                    })
+                    .map_err(|e| ArteryError::param("mesh.refine", e.to_string()))?;
+            }
+            return Ok(mp);
+        }
+        if self.volume.is_some() || self.refine.is_some() {
+            return Err(ArteryError::param(
+                "mesh",
+                "`volume` and `refine` need `file`".into(),
+            ));
+        }
+        let need = |v: Option<f64>, f: &str| {
+            v.ok_or_else(|| {
+                ArteryError::param(&format!("mesh.{f}"), "missing (or give `file`)".into())
+            })
+        };
+        let (a, b, l) = (
+            need(self.inner_radius, "inner_radius")?,
+            need(self.outer_radius, "outer_radius")?,
+            need(self.length, "length")?,
+        );
+        let e = self.elements.ok_or_else(|| {
+            ArteryError::param("mesh.elements", "missing (or give `file`)".into())
+        })?;
+        if !(a > 0.0 && b > a && l > 0.0) {
+            return Err(ArteryError::param(
+                "mesh",
+                format!("need 0 < inner_radius < outer_radius and length > 0, got {a}, {b}, {l}"),
+            ));
+        }
+        if e.contains(&0) {
+            return Err(ArteryError::param(
+                "mesh.elements",
+                "every count must be ≥ 1".into(),
+            ));
+        }
+        Ok(tube(a, b, l, e[0], e[1], e[2]))
+    }
 }
 
 /// One constraint of the case.
@@ -169,30 +290,7 @@ impl ConstraintSpec {
 /// # Errors
 /// Bad parameters, naming the field.
 pub fn build_wall(params: &Params, case_dir: &std::path::Path) -> Result<Wall, ArteryError> {
-    let m = &params.mesh;
-    if !(m.inner_radius > 0.0 && m.outer_radius > m.inner_radius && m.length > 0.0) {
-        return Err(ArteryError::param(
-            "mesh",
-            format!(
-                "need 0 < inner_radius < outer_radius and length > 0, got {}, {}, {}",
-                m.inner_radius, m.outer_radius, m.length
-            ),
-        ));
-    }
-    if m.elements.contains(&0) {
-        return Err(ArteryError::param(
-            "mesh.elements",
-            "every count must be ≥ 1".into(),
-        ));
-    }
-    let mesh = tube(
-        m.inner_radius,
-        m.outer_radius,
-        m.length,
-        m.elements[0],
-        m.elements[1],
-        m.elements[2],
-    );
+    let mesh = params.mesh.build(case_dir)?;
     let material = NeoHookean::from_young_poisson(params.youngs_modulus, params.poisson_ratio)?;
     let constraints = params
         .constraint
@@ -200,6 +298,12 @@ pub fn build_wall(params: &Params, case_dir: &std::path::Path) -> Result<Wall, A
         .enumerate()
         .map(|(k, c)| c.to_constraint(k))
         .collect::<Result<Vec<_>, _>>()?;
+    for (k, c) in params.constraint.iter().enumerate() {
+        if let Some(face) = &c.face {
+            mesh.boundary(face)
+                .map_err(|e| ArteryError::param(&format!("constraint[{k}].face"), e.to_string()))?;
+        }
+    }
     let mut wall = Wall::new(mesh, material, params.density, params.damping, &constraints)?;
     wall.mesh()
         .boundary(&params.lumen)
@@ -390,8 +494,9 @@ pub fn lumped_stresses(wall: &Wall, u: &[f64]) -> Result<(Vec<f64>, Vec<f64>), A
     Ok((vm, pr))
 }
 
-impl Subsolver for ArteryParticipant {
-    fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+impl ArteryParticipant {
+    /// Builds the wall and declares the fields (no output written).
+    fn setup(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let wall = build_wall(&self.params, std::path::Path::new(&cfg.case_dir))?;
         self.lumen_nodes = wall.mesh().boundary_nodes(&self.params.lumen)?;
         if !self.params.attachment.is_empty() {
@@ -439,11 +544,22 @@ impl Subsolver for ArteryParticipant {
                 len: Some(len),
             });
         }
+        Ok(decl)
+    }
+}
+
+impl Subsolver for ArteryParticipant {
+    fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        let decl = self.setup(cfg)?;
         if self.params.output_every > 0 {
             std::fs::create_dir_all(&self.out_dir)?;
             self.write_results(0.0)?;
         }
         Ok(decl)
+    }
+
+    fn check(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        self.setup(cfg)
     }
 
     fn initial_outputs(&mut self, outputs: &mut Outputs<'_, '_>) -> SolverResult<()> {

@@ -54,6 +54,16 @@ pub enum CouplerError {
         /// What did not match.
         detail: String,
     },
+    /// A participant refused its configuration at `valsalva check`.
+    #[error("participant `{participant}` ({program}) refused its parameters: {detail}")]
+    Check {
+        /// Participant.
+        participant: String,
+        /// Program.
+        program: String,
+        /// Its message (naming the parameter).
+        detail: String,
+    },
     /// The participants' interfaces do not fit together.
     #[error("interface: {0}")]
     Interface(String),

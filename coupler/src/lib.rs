@@ -8,6 +8,7 @@
 //! | module | concern |
 //! |---|---|
 //! | [`case`] | the case file: schema and up-front validation |
+//! | [`check`] | `valsalva check`: each physics participant validates its parameters |
 //! | [`supervisor`] | starting, watching and stopping participants |
 //! | [`run`] | the time loop, coupling iterations, multiplier update |
 //! | [`accel`] | constant relaxation, Aitken, IQN-ILS |
@@ -34,6 +35,7 @@
 pub mod accel;
 pub mod bench;
 pub mod case;
+pub mod check;
 pub mod error;
 pub mod output;
 pub mod run;

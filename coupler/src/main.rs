@@ -1,11 +1,14 @@
 //! `valsalva`: run, check and verify coupled valve simulations. See the `coupler` library.
 
+#![allow(clippy::result_large_err)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coupler::case::Case;
 use coupler::run::{self, RunOptions};
+use coupler::supervisor::ProcessLauncher;
 
 #[derive(Parser)]
 #[command(
@@ -40,13 +43,48 @@ enum Cmd {
         #[arg(long)]
         bin_dir: Option<PathBuf>,
     },
-    /// Validate a case without running it.
+    /// Validate a case without running it: the case file, then each physics participant's
+    /// parameters, mesh, faces and files (`<role>-proc check`).
     Check {
         /// The case file.
         case: PathBuf,
         /// As for run.
         #[arg(long = "stub", value_name = "ROLE=KIND")]
         stubs: Vec<String>,
+        /// Directory of the participant programs (default: next to valsalva).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
+    /// Compute the artery prestress S₀ for a case's wall and write it to HDF5 (name the file as
+    /// the artery's `prestress` parameter in later runs).
+    Prestress {
+        /// The case file.
+        case: PathBuf,
+        /// Uniform lumen pressure, mmHg.
+        #[arg(
+            long,
+            conflicts_with = "traction",
+            required_unless_present = "traction"
+        )]
+        pressure: Option<f64>,
+        /// Fluid traction of a rigid-wall run: HDF5 with `/lumen_force` (lumen nodes × 3, dyn).
+        #[arg(long)]
+        traction: Option<PathBuf>,
+        /// The S₀ file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// The artery participant (default: the only one).
+        #[arg(long)]
+        participant: Option<String>,
+        /// Stop when max |y| ≤ tolerance × max |y| of the first iteration.
+        #[arg(long, default_value_t = 1e-4)]
+        tolerance: f64,
+        /// Fixed-point iterations allowed.
+        #[arg(long, default_value_t = 40)]
+        max_iterations: usize,
+        /// Directory of the participant programs (default: next to valsalva).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
     },
     /// Run the verification cases and compare with their references.
     Verify {
@@ -135,15 +173,41 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::Check { case, stubs } => {
+        Cmd::Check {
+            case,
+            stubs,
+            bin_dir,
+        } => {
             let r = Case::load(&case).and_then(|mut c| {
                 for s in &stubs {
                     c.apply_stub(s)?;
                 }
                 Ok(c)
             });
-            match r {
-                Ok(c) => {
+            let c = match r {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("valsalva: error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let launcher = ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
+            match coupler::check::check_participants(&c, &launcher) {
+                Ok(decl) => {
+                    for (name, fields) in &decl {
+                        let list: Vec<String> = fields
+                            .iter()
+                            .map(|(f, l)| match l {
+                                Some(l) => format!("{f} ({l})"),
+                                None => f.clone(),
+                            })
+                            .collect();
+                        println!(
+                            "{}: participant `{name}` ok: {}",
+                            case.display(),
+                            list.join(", ")
+                        );
+                    }
                     println!(
                         "{}: ok: case `{}`, {} participants, {} steps of {} s",
                         case.display(),
@@ -155,7 +219,49 @@ fn main() -> ExitCode {
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
-                    eprintln!("valsalva: error: {e}");
+                    eprintln!("valsalva: error: {}: {e}", case.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Cmd::Prestress {
+            case,
+            pressure,
+            traction,
+            out,
+            participant,
+            tolerance,
+            max_iterations,
+            bin_dir,
+        } => {
+            let launcher = ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
+            let r = Case::load(&case)
+                .map_err(coupler::CouplerError::from)
+                .and_then(|c| {
+                    let i = coupler::check::find_participant(&c, "artery", participant.as_deref())?;
+                    let mut args = vec!["prestress".to_string()];
+                    match (pressure, &traction) {
+                        (Some(p), _) => args.extend(["--pressure-mmhg".into(), p.to_string()]),
+                        (None, Some(t)) => {
+                            args.extend(["--traction".into(), t.display().to_string()])
+                        }
+                        (None, None) => unreachable!("clap requires one"),
+                    }
+                    args.extend([
+                        "--out".into(),
+                        out.display().to_string(),
+                        "--tolerance".into(),
+                        tolerance.to_string(),
+                        "--max-iterations".into(),
+                        max_iterations.to_string(),
+                    ]);
+                    coupler::check::participant_tool(&c, &launcher, i, &args)
+                });
+            match r {
+                Ok(st) if st.success() => ExitCode::SUCCESS,
+                Ok(_) => ExitCode::FAILURE,
+                Err(e) => {
+                    eprintln!("valsalva: error: {}: {e}", case.display());
                     ExitCode::from(2)
                 }
             }

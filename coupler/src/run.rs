@@ -348,29 +348,7 @@ impl Engine<'_> {
         let alpha = self.alpha();
         let steps = case.time.n_steps();
         for i in 0..self.peers.len() {
-            let p = &case.participant[i];
-            let multiplier = case
-                .multiplier
-                .as_ref()
-                .filter(|m| p.reads.contains(&m.field))
-                .map(|m| MultiplierInfo {
-                    field: m.field.clone(),
-                    beta: m.beta,
-                    r: m.r,
-                });
-            let cfg = Configure {
-                participant: p.name.clone(),
-                kind: p.kind.clone(),
-                params_toml: toml::to_string(&p.params).unwrap_or_default(),
-                case_dir: case.dir.display().to_string(),
-                out_dir: self.out_dir.display().to_string(),
-                inputs: p.reads.clone(),
-                outputs: p.writes.clone(),
-                dt: case.time.dt,
-                steps,
-                alpha,
-                multiplier,
-            };
+            let cfg = configure(case, i, &self.out_dir, alpha, steps);
             self.send(i, &Down::Configure(cfg), "configure".into())?;
         }
         let mut declared: Vec<BTreeMap<String, Option<usize>>> = Vec::new();
@@ -1161,4 +1139,31 @@ pub fn run_file(
         crate::supervisor::ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
     launcher.participant_timeout = opts.timeout.unwrap_or(case.run.timeout).max(60.0) * 2.0;
     run_case(&case, opts, &mut launcher).map_err(|(e, s)| (e, Some(s)))
+}
+
+/// The [`Configure`] message of participant `i` of `case`.
+pub fn configure(case: &Case, i: usize, out_dir: &Path, alpha: GenAlpha, steps: u64) -> Configure {
+    let p = &case.participant[i];
+    let multiplier = case
+        .multiplier
+        .as_ref()
+        .filter(|m| p.reads.contains(&m.field))
+        .map(|m| MultiplierInfo {
+            field: m.field.clone(),
+            beta: m.beta,
+            r: m.r,
+        });
+    Configure {
+        participant: p.name.clone(),
+        kind: p.kind.clone(),
+        params_toml: toml::to_string(&p.params).unwrap_or_default(),
+        case_dir: case.dir.display().to_string(),
+        out_dir: out_dir.display().to_string(),
+        inputs: p.reads.clone(),
+        outputs: p.writes.clone(),
+        dt: case.time.dt,
+        steps,
+        alpha,
+        multiplier,
+    }
 }

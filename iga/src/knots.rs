@@ -91,6 +91,14 @@ pub enum IgaError {
         /// The tolerance asked for.
         target: f64,
     },
+    /// A geometry description (file or case entry) that is malformed.
+    #[error("{what}: {detail}")]
+    Format {
+        /// The entry (file, path inside it).
+        what: String,
+        /// What is wrong.
+        detail: String,
+    },
     /// Writing or reading output failed.
     #[error("output {path}: {detail}")]
     Output {

@@ -69,6 +69,7 @@
 pub mod assembly;
 pub mod basis;
 pub mod curve;
+pub mod io;
 pub mod knots;
 pub mod krylov;
 pub mod locate;

@@ -7,6 +7,15 @@
 //! handshake and runs the [`participant`](crate::participant) loop until `Shutdown`. It exits
 //! with 0 after a clean shutdown, 1 after an error (reported to the coupler and printed on
 //! stderr), 2 for bad arguments.
+//!
+//! ```text
+//! <role>-proc check < CONFIGURE
+//! ```
+//! reads a [`Configure`] (bincode, as [`encode`](crate::message::encode) writes it) from
+//! standard input, builds the subsolver and runs [`Subsolver::check`](crate::Subsolver::check):
+//! it prints one `field NAME LEN` line per declared field (`LEN` is `any` for an input of any
+//! length) and exits with 0, or prints the error on stderr and exits with 1. `valsalva check`
+//! runs this for every participant, so bad parameters are refused before any run starts.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -14,6 +23,7 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use crate::ipc::{self, IpcNode, IpcOptions, Side};
+use crate::message::Configure;
 use crate::participant::{self, Factory, LoopOptions};
 
 static PARENT: OnceLock<i32> = OnceLock::new();
@@ -76,8 +86,47 @@ pub fn parse_args(program: &str, args: impl IntoIterator<Item = String>) -> Resu
     })
 }
 
-/// Runs a participant process with `factory` building its subsolver from the configuration.
+/// The `check` mode: see the [module docs](self).
+pub fn check_main(program: &str, factory: &mut Factory<'_>) -> ExitCode {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    if let Err(e) = std::io::stdin().read_to_end(&mut bytes) {
+        eprintln!("{program} check: reading the configuration from stdin: {e}");
+        return ExitCode::from(2);
+    }
+    let cfg: Configure = match crate::message::decode(&bytes) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!(
+                "{program} check: stdin is not a configuration of this protocol version: {e}"
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let r = factory(&cfg).and_then(|mut s| s.check(&cfg));
+    match r {
+        Ok(decl) => {
+            for d in decl {
+                match d.len {
+                    Some(n) => println!("field {} {n}", d.name),
+                    None => println!("field {} any", d.name),
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a participant process with `factory` building its subsolver from the configuration
+/// (or, with the single argument `check`, [`check_main`]).
 pub fn main(program: &str, factory: &mut Factory<'_>) -> ExitCode {
+    if std::env::args().nth(1).as_deref() == Some("check") {
+        return check_main(program, factory);
+    }
     // SAFETY: getppid has no preconditions.
     let _ = PARENT.set(unsafe { libc::getppid() });
     let args = match parse_args(program, std::env::args().skip(1)) {

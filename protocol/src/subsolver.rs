@@ -113,6 +113,17 @@ pub trait Subsolver {
     /// Bad parameters, missing files: the message names the parameter or file.
     fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>>;
 
+    /// Validates the configuration as [`initialize`](Self::initialize) would, without writing
+    /// anything or starting the physics: meshes, named faces, files, points, field names. This
+    /// is what `valsalva check` asks of each participant (`<role>-proc check`). The default
+    /// accepts what the factory accepted and declares nothing.
+    ///
+    /// # Errors
+    /// As for `initialize`, naming the parameter.
+    fn check(&mut self, _cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        Ok(Vec::new())
+    }
+
     /// Writes the outputs at t = 0.
     ///
     /// # Errors
