@@ -50,6 +50,11 @@ impl BasisEval {
         s
     }
 
+    /// The highest derivative order the workspace computes.
+    pub fn num_derivatives(&self) -> usize {
+        self.k
+    }
+
     /// The j-th derivatives of the p+1 non-zero functions at the last point.
     pub fn derivative(&self, j: usize) -> &[f64] {
         let n = self.p + 1;

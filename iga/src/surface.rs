@@ -23,6 +23,18 @@ pub struct SurfaceEval {
     v: BasisEval,
 }
 
+/// The non-zero rational basis functions of a surface at one point and their derivatives
+/// (see [`NurbsSurface::basis_with`]).
+#[derive(Clone, Debug, Default)]
+pub struct SurfaceBasis {
+    /// The knot spans (u, v).
+    pub span: [usize; 2],
+    /// Control-point index of each function (u fastest).
+    pub index: Vec<usize>,
+    /// R, R_u, R_v, R_uu, R_vv, R_uv: one value per function each.
+    pub d: [Vec<f64>; 6],
+}
+
 impl<const D: usize> NurbsSurface<D> {
     /// A surface from its knot vectors, control points (u fastest) and weights.
     ///
@@ -101,6 +113,71 @@ impl<const D: usize> NurbsSurface<D> {
         SurfaceEval {
             u: BasisEval::new(&self.ku, derivs),
             v: BasisEval::new(&self.kv, derivs),
+        }
+    }
+
+    /// The non-zero rational basis functions at (u, v) with their first and second derivatives,
+    /// written into `out` (which keeps its allocations between calls): the shell's
+    /// Kirchhoff–Love kinematics needs R, R_u, R_v, R_uu, R_vv, R_uv. With W = Σ Nᵢwᵢ,
+    /// ```text
+    /// R = Nw/W,  R_u = (N_u w − R W_u)/W,  R_uu = (N_uu w − 2 R_u W_u − R W_uu)/W,
+    /// R_uv = (N_uv w − R_u W_v − R_v W_u − R W_uv)/W   (and likewise in v).
+    /// ```
+    /// `e` must come from [`workspace`](Self::workspace) with `derivs` ≥ 2.
+    pub fn basis_with(&self, u: f64, v: f64, e: &mut SurfaceEval, out: &mut SurfaceBasis) {
+        let (pu, pv) = (self.ku.degree(), self.kv.degree());
+        let su = e.u.eval(&self.ku, u);
+        let sv = e.v.eval(&self.kv, v);
+        out.span = [su, sv];
+        let nu = self.ku.num_basis();
+        let n = (pu + 1) * (pv + 1);
+        out.index.clear();
+        for d in &mut out.d {
+            d.clear();
+        }
+        let der = |b: &BasisEval, j: usize, a: usize| {
+            if j < b.num_derivatives() + 1 {
+                b.derivative(j)[a]
+            } else {
+                0.0
+            }
+        };
+        let mut w = [0.0; 6];
+        let mut nw = Vec::with_capacity(n);
+        for b in 0..=pv {
+            let j = sv - pv + b;
+            for a in 0..=pu {
+                let i = su - pu + a;
+                let k = i + nu * j;
+                let wk = self.weights[k];
+                // N, N_u, N_v, N_uu, N_vv, N_uv times the weight.
+                let t = [
+                    der(&e.u, 0, a) * der(&e.v, 0, b),
+                    der(&e.u, 1, a) * der(&e.v, 0, b),
+                    der(&e.u, 0, a) * der(&e.v, 1, b),
+                    der(&e.u, 2, a) * der(&e.v, 0, b),
+                    der(&e.u, 0, a) * der(&e.v, 2, b),
+                    der(&e.u, 1, a) * der(&e.v, 1, b),
+                ]
+                .map(|x| x * wk);
+                for (wd, td) in w.iter_mut().zip(&t) {
+                    *wd += td;
+                }
+                out.index.push(k);
+                nw.push(t);
+            }
+        }
+        let inv = 1.0 / w[0];
+        for t in &nw {
+            let r = t[0] * inv;
+            let ru = (t[1] - r * w[1]) * inv;
+            let rv = (t[2] - r * w[2]) * inv;
+            let ruu = (t[3] - 2.0 * ru * w[1] - r * w[3]) * inv;
+            let rvv = (t[4] - 2.0 * rv * w[2] - r * w[4]) * inv;
+            let ruv = (t[5] - ru * w[2] - rv * w[1] - r * w[5]) * inv;
+            for (d, x) in out.d.iter_mut().zip([r, ru, rv, ruu, rvv, ruv]) {
+                d.push(x);
+            }
         }
     }
 
@@ -342,6 +419,43 @@ mod tests {
             worst = worst.max(((x * x + y * y + z * z).sqrt() - 2.5).abs());
         }
         assert!(worst < 1e-13 * 2.5, "radius error {worst}");
+    }
+
+    #[test]
+    fn rational_basis_reproduces_the_surface_and_its_derivatives() {
+        // Σ R P with R from `basis_with` against the quotient-rule derivatives (FD-checked
+        // below), on a torus with perturbed weights: a generic rational surface.
+        let t = torus(3.0, 1.2);
+        let ws: Vec<f64> = t
+            .weights()
+            .iter()
+            .enumerate()
+            .map(|(i, w)| w * (1.0 + 0.2 * (i as f64 * 1.3).sin().abs()))
+            .collect();
+        let (ku, kv) = t.knot_vectors();
+        let t = NurbsSurface::new(ku.clone(), kv.clone(), t.points().to_vec(), ws).unwrap();
+        let mut e = t.workspace(2);
+        let mut b = SurfaceBasis::default();
+        let mut worst: f64 = 0.0;
+        for (u, v) in samples().take(200) {
+            let p = t.derivatives_with(u, v, &mut e);
+            t.basis_with(u, v, &mut e, &mut b);
+            let sum: f64 = b.d[0].iter().sum();
+            worst = worst.max((sum - 1.0).abs());
+            let want = [p.x, p.d1[0], p.d1[1], p.d2[0], p.d2[2], p.d2[1]];
+            for (k, w) in want.iter().enumerate() {
+                for c in 0..3 {
+                    let got: f64 = b
+                        .index
+                        .iter()
+                        .zip(&b.d[k])
+                        .map(|(&i, r)| r * t.points()[i][c])
+                        .sum();
+                    worst = worst.max((got - w[c]).abs() / (1.0 + w[c].abs()));
+                }
+            }
+        }
+        assert!(worst < 1e-12, "worst mismatch {worst}");
     }
 
     #[test]
