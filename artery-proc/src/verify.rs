@@ -22,43 +22,7 @@ use crate::wall::{Constraint, Loads, NewtonParams, State, Wall, predict};
 /// 1 mmHg in dyn/cm².
 pub const MMHG: f64 = 1333.22;
 
-/// One checked quantity.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Check {
-    /// Check name.
-    pub case: String,
-    /// What was measured.
-    pub quantity: String,
-    /// Measured value.
-    pub computed: f64,
-    /// Reference value.
-    pub reference: f64,
-    /// Error measure: relative, or absolute when the reference is 0.
-    pub error: f64,
-    /// Largest accepted error.
-    pub tolerance: f64,
-    /// Within tolerance.
-    pub pass: bool,
-}
-
-impl Check {
-    fn new(case: &str, quantity: String, computed: f64, reference: f64, tolerance: f64) -> Self {
-        let error = if reference == 0.0 {
-            computed.abs()
-        } else {
-            ((computed - reference) / reference).abs()
-        };
-        Self {
-            case: case.into(),
-            quantity,
-            computed,
-            reference,
-            error,
-            tolerance,
-            pass: error <= tolerance,
-        }
-    }
-}
+pub use protocol::verify::Check;
 
 /// Names of the checks, in ladder order.
 pub const CHECKS: &[&str] = &["lame", "inflation", "sliding", "prestress", "breathing"];
@@ -84,51 +48,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ArteryError> {
 /// `artery-proc verify [CHECK…] [--quick] [--json]`: runs the checks, prints a table (or one
 /// JSON array of [`Check`]s), exits non-zero if one fails or errs.
 pub fn main(args: &[String]) -> std::process::ExitCode {
-    let quick = args.iter().any(|a| a == "--quick");
-    let json = args.iter().any(|a| a == "--json");
-    let names: Vec<&str> = args
-        .iter()
-        .filter(|a| !a.starts_with("--"))
-        .map(String::as_str)
-        .collect();
-    let names = if names.is_empty() {
-        CHECKS.to_vec()
-    } else {
-        names
-    };
-    let mut rows = Vec::new();
-    let mut failed = false;
-    for name in names {
-        match run(name, quick) {
-            Ok(r) => rows.extend(r),
-            Err(e) => {
-                eprintln!("artery-proc verify {name}: {e}");
-                failed = true;
-            }
-        }
-    }
-    failed |= rows.iter().any(|r| !r.pass);
-    if json {
-        println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
-    } else {
-        for r in &rows {
-            println!(
-                "{:<10} {:<70} {:>14.6e} {:>14.6e} {:>10.3e} {:>9.1e} {}",
-                r.case,
-                r.quantity,
-                r.computed,
-                r.reference,
-                r.error,
-                r.tolerance,
-                if r.pass { "pass" } else { "FAIL" }
-            );
-        }
-    }
-    if failed {
-        std::process::ExitCode::FAILURE
-    } else {
-        std::process::ExitCode::SUCCESS
-    }
+    protocol::verify::main("artery-proc", args, CHECKS, run)
 }
 
 /// A thick tube a ≤ r ≤ b, quadratic, `nr` × `nt` (per 90° patch) × `nz` elements.

@@ -35,6 +35,7 @@ pub mod participant;
 pub mod process;
 pub mod subsolver;
 pub mod transport;
+pub mod verify;
 
 pub use message::{Down, GenAlpha, StepInfo, Up};
 pub use subsolver::{Inputs, Outputs, SolverError, SolverResult, Subsolver};

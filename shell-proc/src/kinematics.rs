@@ -78,7 +78,7 @@ impl Reference {
         let metric = [dot(&q[0], &q[0]), dot(&q[1], &q[1]), dot(&q[0], &q[1])];
         let at = cross(&q[0], &q[1]);
         let area = dot(&at, &at).sqrt();
-        if !(area > 1e-14 * (metric[0] + metric[1])) {
+        if area.is_nan() || area <= 1e-14 * (metric[0] + metric[1]) {
             return Err(ShellError::Degenerate {
                 detail: format!("degenerate reference tangents {:?}, {:?}", q[0], q[1]),
             });
@@ -93,6 +93,9 @@ impl Reference {
         })
     }
 }
+
+/// W, σ = ∂W/∂s and D = ∂²W/∂s² of a section at one point.
+pub type SectionResponse = (f64, [f64; 6], [[f64; 6]; 6]);
 
 /// The through-thickness integration of a section.
 #[derive(Clone, Debug, PartialEq)]
@@ -131,7 +134,7 @@ impl Section {
         &self,
         r: &Reference,
         s: &[f64; 6],
-    ) -> Result<(f64, [f64; 6], [[f64; 6]; 6]), ShellError> {
+    ) -> Result<SectionResponse, ShellError> {
         let mut sig = [0.0; 6];
         let mut d = [[0.0; 6]; 6];
         let mut w = 0.0;
@@ -202,7 +205,7 @@ pub fn energy_derivatives(
     hessian: Option<&mut [f64; 225]>,
 ) -> Result<(f64, [f64; 15]), ShellError> {
     let (s, n, len) = strains(r, q);
-    if !(len > 1e-14 * (r.metric[0] + r.metric[1]).sqrt() * r.area.sqrt()) || !len.is_finite() {
+    if !len.is_finite() || len <= 1e-14 * (r.metric[0] + r.metric[1]).sqrt() * r.area.sqrt() {
         return Err(ShellError::Degenerate {
             detail: format!("the current tangents {:?}, {:?} are parallel", q[0], q[1]),
         });

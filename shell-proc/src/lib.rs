@@ -22,6 +22,7 @@ use protocol::{SolverResult, Subsolver};
 pub mod kinematics;
 pub mod material;
 pub mod shell;
+pub mod verify;
 
 /// Errors of the shell solver; each names what failed and where.
 #[derive(Debug, thiserror::Error)]

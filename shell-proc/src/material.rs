@@ -53,6 +53,10 @@ fn sym_product(a: &Sym2, b: &Sym2) -> [[f64; 3]; 3] {
     c
 }
 
+/// ψ, S and ℂ at one point: energy density (per unit reference volume), stress (Voigt) and
+/// tangent (Voigt, dS = ℂ dE with engineering shear).
+pub type Response = (f64, [f64; 3], [[f64; 3]; 3]);
+
 /// A shell material.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Material {
@@ -130,7 +134,14 @@ impl Material {
             if !(ok && v.is_finite()) {
                 return Err(ShellError::param(
                     name,
-                    format!("must be {} , got {v}", if name == "c0" { "positive" } else { "non-negative" }),
+                    format!(
+                        "must be {} , got {v}",
+                        if name == "c0" {
+                            "positive"
+                        } else {
+                            "non-negative"
+                        }
+                    ),
                 ));
             }
         }
@@ -170,7 +181,7 @@ impl Material {
         g_ref: &Sym2,
         g_inv: &Sym2,
         e: &[f64; 3],
-    ) -> Result<(f64, [f64; 3], [[f64; 3]; 3]), ShellError> {
+    ) -> Result<Response, ShellError> {
         match *self {
             Self::StVenantKirchhoff { lambda, mu } => {
                 let sp = sym_product(g_inv, g_inv);
@@ -186,10 +197,14 @@ impl Material {
             }
             _ => {
                 // C_αβ = G_αβ + 2E_αβ (e[2] is 2E₁₂).
-                let cc = [g_ref[0] + 2.0 * e[0], g_ref[1] + 2.0 * e[1], g_ref[2] + e[2]];
+                let cc = [
+                    g_ref[0] + 2.0 * e[0],
+                    g_ref[1] + 2.0 * e[1],
+                    g_ref[2] + e[2],
+                ];
                 let (ci, det_c) = inverse(&cc);
                 let det_g = g_ref[0] * g_ref[1] - g_ref[2] * g_ref[2];
-                if !(det_c > 0.0 && cc[0] > 0.0) || !det_c.is_finite() {
+                if !(det_c > 0.0 && cc[0] > 0.0 && det_c.is_finite()) {
                     return Err(ShellError::Degenerate {
                         detail: format!(
                             "current in-plane metric {cc:?} is not positive definite (det {det_c:e})"
@@ -205,8 +220,8 @@ impl Material {
                 let mut c = [[0.0; 3]; 3];
                 for i in 0..3 {
                     for j in 0..3 {
-                        c[i][j] = 4.0 * d2 * a[i] * a[j]
-                            + 4.0 * d1 * c33 * (ci[i] * ci[j] + sp[i][j]);
+                        c[i][j] =
+                            4.0 * d2 * a[i] * a[j] + 4.0 * d1 * c33 * (ci[i] * ci[j] + sp[i][j]);
                     }
                 }
                 Ok((psi, s, c))

@@ -1,1 +1,1187 @@
-//! placeholder
+//! The discrete shell: NURBS patches, degrees of freedom, constraints, loads, assembly and the
+//! Newton solves (static and generalized-α).
+//!
+//! Weak form (paper eq. 8, total Lagrangian, per unit reference midsurface area dA):
+//! ```text
+//! ∫ w·ρ t ü dA + ∫ δW(u; w) dA − ∫ w·(ρ t f + b) dA − ∫_Γ w·p n da − Σ w(x_k)·F_k − ∫_edge w·f_e ds = 0,
+//! ```
+//! δW = ∂W/∂q · δq with W the energy density of [`crate::kinematics`]. The follower pressure p
+//! acts along the current unit normal n = a₁ × a₂/|a₁ × a₂| on the current area (p n da =
+//! p (a₁ × a₂) dξ¹dξ²), so its tangent is the non-symmetric p (−[a₂]× R,₁ + [a₁]× R,₂).
+//!
+//! Unknowns: the displacement of every control point, 3 components, numbered through a map
+//! that lets constraints tie components together: a `symmetry` edge ties the in-plane
+//! components of the second row of control points to the first (the surface keeps meeting the
+//! plane at a right angle) and fixes the normal one; a `merge` edge collapses a degenerate
+//! edge (a pole) into one point; `clamped` fixes the first two rows; `pinned`/`fixed` the first
+//! row (optionally only some components, e.g. a rigid diaphragm).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use faer::sparse::SymbolicSparseColMat;
+use iga::assembly::{SparseMatrix, apply_dirichlet, pattern_from_lists};
+use iga::multipatch::Face;
+use iga::quadrature::GaussLegendre;
+use iga::solve::SparseLu;
+use iga::surface::{NurbsSurface, SurfaceBasis};
+use protocol::message::GenAlpha;
+use rayon::prelude::*;
+
+use crate::ShellError;
+use crate::kinematics::{Reference, Section, V3, cross, energy_derivatives};
+
+/// One patch of the shell with its named edges.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    /// Name (for errors and the case file).
+    pub name: String,
+    /// The reference midsurface.
+    pub surface: NurbsSurface<3>,
+    /// Named sets of edges (`u0, u1, v0, v1` are always known by those names).
+    pub edges: BTreeMap<String, Vec<Face>>,
+}
+
+/// A constraint on an edge of a patch.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Constraint {
+    /// The listed components of the edge's control points are fixed (a pinned edge with
+    /// all three, a rigid diaphragm with the two in its plane).
+    Fixed {
+        /// Patch name.
+        patch: String,
+        /// Edge name.
+        edge: String,
+        /// Components fixed (0, 1, 2).
+        components: Vec<usize>,
+    },
+    /// The first two rows of control points are fixed: no displacement, no rotation.
+    Clamped {
+        /// Patch name.
+        patch: String,
+        /// Edge name.
+        edge: String,
+    },
+    /// A symmetry plane x_axis = const through the edge: the axis component of the edge row is
+    /// fixed and the other two components of the second row follow the first.
+    Symmetry {
+        /// Patch name.
+        patch: String,
+        /// Edge name.
+        edge: String,
+        /// The plane's normal axis.
+        axis: usize,
+    },
+    /// A degenerate edge (all control points at one point, e.g. a pole) moves as one point.
+    Merge {
+        /// Patch name.
+        patch: String,
+        /// Edge name.
+        edge: String,
+    },
+}
+
+/// A point load at parametric coordinates of a patch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointLoad {
+    /// Patch index.
+    pub patch: usize,
+    /// (u, v).
+    pub uv: [f64; 2],
+    /// Force, dyn.
+    pub force: V3,
+}
+
+/// A dead load per unit reference length along edges of a patch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EdgeLoad {
+    /// Patch index.
+    pub patch: usize,
+    /// The edges.
+    pub edges: Vec<Face>,
+    /// Force per unit reference length, dyn/cm.
+    pub force: V3,
+}
+
+/// Loads of one solve.
+#[derive(Clone, Debug, Default)]
+pub struct Loads {
+    /// Follower pressure along the current normal a₁ × a₂ (dyn/cm²), per patch (empty: none).
+    pub pressure: Vec<f64>,
+    /// Dead force per unit reference area (dyn/cm², e.g. a self-weight).
+    pub area_force: V3,
+    /// Point loads.
+    pub points: Vec<PointLoad>,
+    /// Edge loads.
+    pub edges: Vec<EdgeLoad>,
+    /// Forces at the quadrature points (3 per point, dyn, in [`Shell::quadrature_points`]
+    /// order): how the immersed fluid acts.
+    pub qp_forces: Option<Vec<f64>>,
+}
+
+/// Parameters of the Newton iteration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NewtonParams {
+    /// Iterations allowed.
+    pub max_iterations: usize,
+    /// Converged when ‖r‖ ≤ rtol ‖r₀‖ …
+    pub rtol: f64,
+    /// … or ‖r‖ ≤ atol (dyn) …
+    pub atol: f64,
+    /// … or the last correction ‖δu‖ ≤ dtol ‖u‖.
+    pub dtol: f64,
+}
+
+impl Default for NewtonParams {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            rtol: 1e-10,
+            atol: 1e-12,
+            dtol: 1e-12,
+        }
+    }
+}
+
+/// What a Newton solve did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NewtonInfo {
+    /// ‖r‖ (free dofs) before each correction, and after the last.
+    pub residuals: Vec<f64>,
+    /// Seconds in assembly and in the linear solves.
+    pub seconds: (f64, f64),
+}
+
+/// The generalized-α state (3 values per control point).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct State {
+    /// Displacement, cm.
+    pub u: Vec<f64>,
+    /// Velocity, cm/s.
+    pub v: Vec<f64>,
+    /// Acceleration, cm/s².
+    pub a: Vec<f64>,
+}
+
+impl State {
+    /// At rest, undeformed.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            a: vec![0.0; n],
+        }
+    }
+}
+
+/// The same-velocity predictor: v = vₙ, a = (γ − 1)/γ aₙ, u from the Newmark formula.
+pub fn predict(prev: &State, dt: f64, alpha: GenAlpha) -> State {
+    let (b, g) = (alpha.beta, alpha.gamma);
+    let v = prev.v.clone();
+    let a: Vec<f64> = prev.a.iter().map(|a| a * (g - 1.0) / g).collect();
+    let u = (0..prev.u.len())
+        .map(|i| prev.u[i] + dt * v[i] + dt * dt * ((0.5 - b) * prev.a[i] + b * a[i]))
+        .collect();
+    State { u, v, a }
+}
+
+/// Newmark: acceleration and velocity at n+1 from the displacement.
+fn newmark(prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) -> (Vec<f64>, Vec<f64>) {
+    let (b, g) = (alpha.beta, alpha.gamma);
+    let mut a = vec![0.0; u.len()];
+    let mut v = vec![0.0; u.len()];
+    for i in 0..u.len() {
+        a[i] = (u[i] - prev.u[i] - dt * prev.v[i]) / (b * dt * dt) - (0.5 / b - 1.0) * prev.a[i];
+        v[i] = prev.v[i] + dt * ((1.0 - g) * prev.a[i] + g * a[i]);
+    }
+    (a, v)
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Time<'a> {
+    Static,
+    Dynamic {
+        prev: &'a State,
+        dt: f64,
+        alpha: GenAlpha,
+    },
+}
+
+struct Element {
+    patch: usize,
+    span: [usize; 2],
+    /// Global control points.
+    nodes: Vec<usize>,
+    /// Unknown per (node, component), or `usize::MAX` for none (never: every component has one).
+    dofs: Vec<usize>,
+    /// Its quadrature points.
+    qps: std::ops::Range<usize>,
+    /// Position in the value array of every (row, column) of the element matrix.
+    map: Vec<usize>,
+}
+
+struct QuadPoint {
+    /// R, R_u, R_v, R_uu, R_vv, R_uv per local function.
+    basis: [Vec<f64>; 6],
+    reference: Reference,
+    /// Gauss weight × parametric Jacobian (dξ¹dξ²).
+    w: f64,
+    /// Parametric position.
+    uv: [f64; 2],
+}
+
+/// The discrete shell.
+pub struct Shell {
+    patches: Vec<Patch>,
+    offsets: Vec<usize>,
+    num_nodes: usize,
+    section: Section,
+    rho: f64,
+    damping: f64,
+    /// Reference positions of the control points.
+    x0: Vec<V3>,
+    /// Unknown of each (node, component).
+    dof_of: Vec<usize>,
+    num_dofs: usize,
+    fixed: Vec<usize>,
+    elements: Vec<Element>,
+    qps: Vec<QuadPoint>,
+    pattern: Arc<SymbolicSparseColMat<usize>>,
+    k: SparseMatrix,
+    mass: SparseMatrix,
+    lu: Option<SparseLu>,
+    local_k: Vec<Vec<f64>>,
+    local_f: Vec<Vec<f64>>,
+}
+
+fn find(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
+}
+
+impl Shell {
+    /// A shell of `patches` with `section`, density `rho` (g/cm³), mass-proportional damping
+    /// `damping` (s⁻¹) and `constraints`.
+    ///
+    /// # Errors
+    /// [`ShellError::Parameter`] for unknown patches or edges, bad axes or components, an edge
+    /// to merge that is not degenerate; [`ShellError::Element`] for a degenerate reference
+    /// element or a patch of degree < 2 (Kirchhoff–Love needs C¹ inside a patch).
+    pub fn new(
+        patches: Vec<Patch>,
+        section: Section,
+        rho: f64,
+        damping: f64,
+        constraints: &[Constraint],
+    ) -> Result<Self, ShellError> {
+        if patches.is_empty() {
+            return Err(ShellError::param("patches", "no patches".into()));
+        }
+        if !(rho >= 0.0 && damping >= 0.0) {
+            return Err(ShellError::param(
+                "density",
+                format!("density {rho} and damping {damping} must be ≥ 0"),
+            ));
+        }
+        if !(section.thickness.is_finite() && section.thickness > 0.0) {
+            return Err(ShellError::param(
+                "thickness",
+                format!("must be positive, got {}", section.thickness),
+            ));
+        }
+        let mut offsets = Vec::new();
+        let mut x0 = Vec::new();
+        for p in &patches {
+            let (ku, kv) = p.surface.knot_vectors();
+            for (d, k) in [ku, kv].iter().enumerate() {
+                if k.degree() < 2 {
+                    return Err(ShellError::param(
+                        &format!("patch `{}`", p.name),
+                        format!(
+                            "degree {} in direction {d}: Kirchhoff–Love shells need at least quadratic (C¹) splines",
+                            k.degree()
+                        ),
+                    ));
+                }
+                let p_deg = k.degree();
+                for (s, _, _) in k.elements() {
+                    // Interior knots of multiplicity p break C¹.
+                    let t = k.knots()[s];
+                    let mult = k.knots().iter().filter(|x| **x == t).count();
+                    if s > p_deg && mult >= p_deg {
+                        return Err(ShellError::param(
+                            &format!("patch `{}`", p.name),
+                            format!(
+                                "knot {t} of direction {d} has multiplicity {mult}: the surface is only C⁰ there, Kirchhoff–Love needs C¹"
+                            ),
+                        ));
+                    }
+                }
+            }
+            offsets.push(x0.len());
+            x0.extend_from_slice(p.surface.points());
+        }
+        let num_nodes = x0.len();
+        // Constraints: ties by union–find over (node, component), fixed components.
+        let mut parent: Vec<usize> = (0..3 * num_nodes).collect();
+        let mut fixed_nc: Vec<usize> = Vec::new();
+        let patch_of = |name: &str| -> Result<usize, ShellError> {
+            patches.iter().position(|p| p.name == name).ok_or_else(|| {
+                ShellError::param(
+                    "constraint.patch",
+                    format!(
+                        "no patch `{name}` (the shell has {})",
+                        patches
+                            .iter()
+                            .map(|p| p.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                )
+            })
+        };
+        for (k, c) in constraints.iter().enumerate() {
+            let field = format!("constraint[{k}]");
+            let (pname, ename) = match c {
+                Constraint::Fixed { patch, edge, .. }
+                | Constraint::Clamped { patch, edge }
+                | Constraint::Symmetry { patch, edge, .. }
+                | Constraint::Merge { patch, edge } => (patch, edge),
+            };
+            let pi = patch_of(pname)?;
+            let faces = edge_faces(&patches[pi], ename)
+                .map_err(|d| ShellError::param(&format!("{field}.edge"), d))?;
+            let rows = |depth: usize| -> Vec<Vec<usize>> {
+                faces
+                    .iter()
+                    .flat_map(|f| edge_rows(&patches[pi].surface, *f, depth))
+                    .map(|r| r.into_iter().map(|i| i + offsets[pi]).collect())
+                    .collect()
+            };
+            match c {
+                Constraint::Fixed { components, .. } => {
+                    if let Some(bad) = components.iter().find(|c| **c > 2) {
+                        return Err(ShellError::param(
+                            &format!("{field}.components"),
+                            format!("component {bad}: must be 0, 1 or 2"),
+                        ));
+                    }
+                    for row in rows(1) {
+                        for n in row {
+                            fixed_nc.extend(components.iter().map(|c| 3 * n + c));
+                        }
+                    }
+                }
+                Constraint::Clamped { .. } => {
+                    for row in rows(2) {
+                        for n in row {
+                            fixed_nc.extend((0..3).map(|c| 3 * n + c));
+                        }
+                    }
+                }
+                Constraint::Symmetry { axis, .. } => {
+                    if *axis > 2 {
+                        return Err(ShellError::param(
+                            &format!("{field}.axis"),
+                            format!("must be 0, 1 or 2, got {axis}"),
+                        ));
+                    }
+                    for pair in rows(2).chunks(2) {
+                        let (first, second) = (&pair[0], &pair[1]);
+                        for (&a, &b) in first.iter().zip(second) {
+                            fixed_nc.push(3 * a + axis);
+                            for c in (0..3).filter(|c| c != axis) {
+                                let (ra, rb) =
+                                    (find(&mut parent, 3 * a + c), find(&mut parent, 3 * b + c));
+                                parent[rb] = ra;
+                            }
+                        }
+                    }
+                }
+                Constraint::Merge { .. } => {
+                    let all: Vec<usize> = rows(1).concat();
+                    let p0 = x0[all[0]];
+                    let size = bbox_size(&x0);
+                    if let Some(&far) = all.iter().find(|&&n| dist(&x0[n], &p0) > 1e-10 * size) {
+                        return Err(ShellError::param(
+                            &format!("{field}.edge"),
+                            format!(
+                                "edge `{ename}` of patch `{pname}` is not degenerate: control point {:?} differs from {p0:?}",
+                                x0[far]
+                            ),
+                        ));
+                    }
+                    for &n in &all[1..] {
+                        for c in 0..3 {
+                            let (ra, rb) = (
+                                find(&mut parent, 3 * all[0] + c),
+                                find(&mut parent, 3 * n + c),
+                            );
+                            parent[rb] = ra;
+                        }
+                    }
+                }
+            }
+        }
+        let mut dof_of = vec![usize::MAX; 3 * num_nodes];
+        let mut root_dof: BTreeMap<usize, usize> = BTreeMap::new();
+        for i in 0..3 * num_nodes {
+            let r = find(&mut parent, i);
+            let next = root_dof.len();
+            dof_of[i] = *root_dof.entry(r).or_insert(next);
+        }
+        let num_dofs = root_dof.len();
+        let mut fixed: Vec<usize> = fixed_nc.iter().map(|&i| dof_of[i]).collect();
+        fixed.sort_unstable();
+        fixed.dedup();
+        // Elements and quadrature points.
+        let mut elements = Vec::new();
+        let mut qps = Vec::new();
+        for (pi, p) in patches.iter().enumerate() {
+            let s = &p.surface;
+            let (ku, kv) = s.knot_vectors();
+            let (gu, gv) = (
+                GaussLegendre::new(ku.degree() + 1),
+                GaussLegendre::new(kv.degree() + 1),
+            );
+            let mut ws = s.workspace(2);
+            let mut b = SurfaceBasis::default();
+            let spans_u: Vec<_> = ku.elements().collect();
+            let spans_v: Vec<_> = kv.elements().collect();
+            for &(sv, v0, v1) in &spans_v {
+                for &(su, u0, u1) in &spans_u {
+                    let start = qps.len();
+                    let mut nodes = Vec::new();
+                    for (iv, (&xv, &wv)) in gv.nodes.iter().zip(&gv.weights).enumerate() {
+                        for (iu, (&xu, &wu)) in gu.nodes.iter().zip(&gu.weights).enumerate() {
+                            let u = u0 + 0.5 * (xu + 1.0) * (u1 - u0);
+                            let v = v0 + 0.5 * (xv + 1.0) * (v1 - v0);
+                            s.basis_with(u, v, &mut ws, &mut b);
+                            if iu == 0 && iv == 0 {
+                                nodes = b.index.iter().map(|i| i + offsets[pi]).collect();
+                            }
+                            let q = geometric_q(&b, &x0, offsets[pi], None);
+                            let reference =
+                                Reference::new(&q).map_err(|e| ShellError::Element {
+                                    patch: p.name.clone(),
+                                    element: [su, sv],
+                                    detail: e.to_string(),
+                                })?;
+                            qps.push(QuadPoint {
+                                basis: b.d.clone(),
+                                reference,
+                                w: wu * wv * 0.25 * (u1 - u0) * (v1 - v0),
+                                uv: [u, v],
+                            });
+                        }
+                    }
+                    let dofs = nodes
+                        .iter()
+                        .flat_map(|n| (0..3).map(move |c| 3 * n + c))
+                        .map(|i| dof_of[i])
+                        .collect();
+                    elements.push(Element {
+                        patch: pi,
+                        span: [su, sv],
+                        nodes,
+                        dofs,
+                        qps: start..qps.len(),
+                        map: Vec::new(),
+                    });
+                }
+            }
+        }
+        let pattern = pattern_from_lists(num_dofs, 1, elements.iter().map(|e| e.dofs.as_slice()));
+        for el in &mut elements {
+            el.map = scatter_map(&pattern, &el.dofs);
+        }
+        let k = SparseMatrix::zeros(pattern.clone());
+        let mut shell = Self {
+            patches,
+            offsets,
+            num_nodes,
+            section,
+            rho,
+            damping,
+            x0,
+            dof_of,
+            num_dofs,
+            fixed,
+            local_k: elements
+                .iter()
+                .map(|e| vec![0.0; e.dofs.len().pow(2)])
+                .collect(),
+            local_f: elements.iter().map(|e| vec![0.0; e.dofs.len()]).collect(),
+            elements,
+            qps,
+            mass: k.clone(),
+            k,
+            pattern,
+            lu: None,
+        };
+        shell.assemble_mass();
+        Ok(shell)
+    }
+
+    /// The patches.
+    pub fn patches(&self) -> &[Patch] {
+        &self.patches
+    }
+
+    /// Number of control points (3 displacement values each).
+    pub fn num_nodes(&self) -> usize {
+        self.num_nodes
+    }
+
+    /// Number of unknowns after ties.
+    pub fn num_dofs(&self) -> usize {
+        self.num_dofs
+    }
+
+    /// Number of elements.
+    pub fn num_elements(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// Reference control points.
+    pub fn reference_points(&self) -> &[V3] {
+        &self.x0
+    }
+
+    /// The first global control point of each patch.
+    pub fn offsets(&self) -> &[usize] {
+        &self.offsets
+    }
+
+    /// The section.
+    pub fn section(&self) -> &Section {
+        &self.section
+    }
+
+    /// Quadrature points: (patch, (u, v), reference area weight dA).
+    pub fn quadrature_points(&self) -> impl Iterator<Item = (usize, [f64; 2], f64)> + '_ {
+        self.elements.iter().flat_map(move |e| {
+            self.qps[e.qps.clone()]
+                .iter()
+                .map(move |q| (e.patch, q.uv, q.w * q.reference.area))
+        })
+    }
+
+    /// Number of quadrature points.
+    pub fn num_quadrature_points(&self) -> usize {
+        self.qps.len()
+    }
+
+    /// Position and displacement at (u, v) of patch `patch` for control-point displacements `u`.
+    pub fn point(&self, patch: usize, uv: [f64; 2], u: &[f64]) -> (V3, V3) {
+        let s = &self.patches[patch].surface;
+        let mut ws = s.workspace(2);
+        let mut b = SurfaceBasis::default();
+        s.basis_with(uv[0], uv[1], &mut ws, &mut b);
+        let mut x = [0.0; 3];
+        let mut d = [0.0; 3];
+        for (i, r) in b.index.iter().zip(&b.d[0]) {
+            let n = i + self.offsets[patch];
+            for c in 0..3 {
+                x[c] += r * self.x0[n][c];
+                d[c] += r * u[3 * n + c];
+            }
+        }
+        (x, d)
+    }
+
+    /// Scatters an unknown-space vector to the (node, component) displacement vector.
+    fn expand(&self, x: &[f64], u: &mut [f64]) {
+        for (i, ui) in u.iter_mut().enumerate() {
+            *ui = x[self.dof_of[i]];
+        }
+    }
+
+    fn assemble_mass(&mut self) {
+        let rt = self.rho * self.section.thickness;
+        let mut values = vec![0.0; self.pattern.row_idx().len()];
+        for el in &self.elements {
+            let nb = el.nodes.len();
+            let n = 3 * nb;
+            let mut me = vec![0.0; n * n];
+            for q in &self.qps[el.qps.clone()] {
+                let da = q.w * q.reference.area * rt;
+                for a in 0..nb {
+                    for b in 0..nb {
+                        let m = da * q.basis[0][a] * q.basis[0][b];
+                        for c in 0..3 {
+                            me[(3 * a + c) * n + 3 * b + c] += m;
+                        }
+                    }
+                }
+            }
+            for (k, &pos) in el.map.iter().enumerate() {
+                values[pos] += me[k];
+            }
+        }
+        self.mass.values_mut().copy_from_slice(&values);
+    }
+
+    /// Residual f_int − f_ext (unknown space) and, if asked, the tangent into `self.k`, at
+    /// displacement `u` (node space). Returns the strain energy.
+    fn assemble(
+        &mut self,
+        u: &[f64],
+        loads: &Loads,
+        tangent: bool,
+        r: &mut [f64],
+    ) -> Result<f64, ShellError> {
+        let section = &self.section;
+        let x0 = &self.x0;
+        let qps = &self.qps;
+        let patches = &self.patches;
+        let offsets = &self.offsets;
+        let qp_forces = loads.qp_forces.as_deref();
+        let energies: Vec<Result<f64, ShellError>> = self
+            .elements
+            .par_iter()
+            .zip(self.local_k.par_iter_mut())
+            .zip(self.local_f.par_iter_mut())
+            .map(|((el, ke), fe)| {
+                ke.iter_mut().for_each(|v| *v = 0.0);
+                fe.iter_mut().for_each(|v| *v = 0.0);
+                let pressure = loads.pressure.get(el.patch).copied().unwrap_or(0.0);
+                element(
+                    el,
+                    &qps[el.qps.clone()],
+                    x0,
+                    u,
+                    section,
+                    pressure,
+                    loads.area_force,
+                    qp_forces.map(|f| &f[3 * el.qps.start..3 * el.qps.end]),
+                    tangent.then_some(ke.as_mut_slice()),
+                    fe,
+                )
+                .map_err(|e| ShellError::Element {
+                    patch: patches[el.patch].name.clone(),
+                    element: el.span,
+                    detail: e.to_string(),
+                })
+            })
+            .collect();
+        let _ = offsets;
+        let mut energy = 0.0;
+        for e in energies {
+            energy += e?;
+        }
+        r.iter_mut().for_each(|v| *v = 0.0);
+        if tangent {
+            self.k.values_mut().iter_mut().for_each(|v| *v = 0.0);
+        }
+        for (i, el) in self.elements.iter().enumerate() {
+            for (a, &d) in el.dofs.iter().enumerate() {
+                r[d] += self.local_f[i][a];
+            }
+            if tangent {
+                let vals = self.k.values_mut();
+                for (k, &pos) in el.map.iter().enumerate() {
+                    vals[pos] += self.local_k[i][k];
+                }
+            }
+        }
+        // Point and edge loads (dead).
+        for pl in &loads.points {
+            let s = &self.patches[pl.patch].surface;
+            let mut ws = s.workspace(2);
+            let mut b = SurfaceBasis::default();
+            s.basis_with(pl.uv[0], pl.uv[1], &mut ws, &mut b);
+            for (i, rv) in b.index.iter().zip(&b.d[0]) {
+                let n = i + self.offsets[pl.patch];
+                for c in 0..3 {
+                    r[self.dof_of[3 * n + c]] -= rv * pl.force[c];
+                }
+            }
+        }
+        for el in &loads.edges {
+            let f = edge_load_vector(&self.patches[el.patch].surface, &el.edges, &el.force);
+            for (i, fv) in f {
+                let n = i + self.offsets[el.patch];
+                for c in 0..3 {
+                    r[self.dof_of[3 * n + c]] -= fv[c];
+                }
+            }
+        }
+        Ok(energy)
+    }
+
+    /// Internal and external virtual work residual (unknown space) at `u` (node space): for
+    /// tests and diagnostics.
+    ///
+    /// # Errors
+    /// Degenerate elements.
+    pub fn residual(&mut self, u: &[f64], loads: &Loads) -> Result<Vec<f64>, ShellError> {
+        let mut r = vec![0.0; self.num_dofs];
+        self.assemble(u, loads, false, &mut r)?;
+        Ok(r)
+    }
+
+    /// The strain energy at `u`.
+    ///
+    /// # Errors
+    /// Degenerate elements.
+    pub fn strain_energy(&mut self, u: &[f64]) -> Result<f64, ShellError> {
+        let mut r = vec![0.0; self.num_dofs];
+        self.assemble(u, &Loads::default(), false, &mut r)
+    }
+
+    /// The kinetic energy ½ vᵀ M v of node-space velocities `v`.
+    pub fn kinetic_energy(&self, v: &[f64]) -> f64 {
+        let x = self.compress(v);
+        let mut mx = vec![0.0; self.num_dofs];
+        self.mass.mul_vec(&x, &mut mx);
+        0.5 * x.iter().zip(&mx).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// Node space → unknown space (one representative per unknown).
+    fn compress(&self, u: &[f64]) -> Vec<f64> {
+        let mut x = vec![0.0; self.num_dofs];
+        for (i, &d) in self.dof_of.iter().enumerate() {
+            x[d] = u[i];
+        }
+        x
+    }
+
+    /// The tangent at `u` (static), constraints not applied: for tests.
+    ///
+    /// # Errors
+    /// Degenerate elements.
+    pub fn tangent(&mut self, u: &[f64], loads: &Loads) -> Result<&SparseMatrix, ShellError> {
+        let mut r = vec![0.0; self.num_dofs];
+        self.assemble(u, loads, true, &mut r)?;
+        Ok(&self.k)
+    }
+
+    /// The unknown of each (node, component).
+    pub fn dof_map(&self) -> &[usize] {
+        &self.dof_of
+    }
+
+    /// The fixed unknowns.
+    pub fn fixed(&self) -> &[usize] {
+        &self.fixed
+    }
+
+    /// Static equilibrium under `loads` from the initial guess `u` (node space, updated).
+    ///
+    /// # Errors
+    /// [`ShellError::Newton`] with the residual history; degenerate elements.
+    pub fn solve_static(
+        &mut self,
+        u: &mut [f64],
+        loads: &Loads,
+        params: &NewtonParams,
+    ) -> Result<NewtonInfo, ShellError> {
+        self.newton(u, loads, params, Time::Static)
+    }
+
+    /// The linear solution: one Newton correction from the reference configuration.
+    ///
+    /// # Errors
+    /// As [`solve_static`](Self::solve_static).
+    pub fn solve_linear(&mut self, loads: &Loads) -> Result<Vec<f64>, ShellError> {
+        let mut u = vec![0.0; 3 * self.num_nodes];
+        let params = NewtonParams {
+            max_iterations: 1,
+            rtol: 0.0,
+            atol: 0.0,
+            dtol: 0.0,
+        };
+        match self.newton(&mut u, loads, &params, Time::Static) {
+            Ok(_) | Err(ShellError::Newton { .. }) => Ok(u),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// One generalized-α step from `prev` to `next` (`next.u` holds the initial guess, e.g.
+    /// [`predict`]); `loads` act at n+αf.
+    ///
+    /// # Errors
+    /// As [`solve_static`](Self::solve_static).
+    pub fn step(
+        &mut self,
+        prev: &State,
+        next: &mut State,
+        dt: f64,
+        alpha: GenAlpha,
+        loads: &Loads,
+        params: &NewtonParams,
+    ) -> Result<NewtonInfo, ShellError> {
+        let info = self.newton(
+            &mut next.u,
+            loads,
+            params,
+            Time::Dynamic { prev, dt, alpha },
+        )?;
+        let (a, v) = newmark(prev, &next.u, dt, alpha);
+        next.a = a;
+        next.v = v;
+        Ok(info)
+    }
+
+    fn newton(
+        &mut self,
+        u: &mut [f64],
+        loads: &Loads,
+        params: &NewtonParams,
+        time: Time<'_>,
+    ) -> Result<NewtonInfo, ShellError> {
+        let n = self.num_dofs;
+        assert_eq!(u.len(), 3 * self.num_nodes, "displacement length");
+        let mut info = NewtonInfo::default();
+        let mut r = vec![0.0; n];
+        let mut du_node = vec![0.0; u.len()];
+        let mut is_fixed = vec![false; n];
+        for &d in &self.fixed {
+            is_fixed[d] = true;
+        }
+        let mut r0 = None;
+        for it in 0..=params.max_iterations {
+            let t0 = std::time::Instant::now();
+            // u at the level where forces act.
+            let (u_eval, inertia) = match time {
+                Time::Static => (u.to_vec(), None),
+                Time::Dynamic { prev, dt, alpha } => {
+                    let ua: Vec<f64> = (0..u.len())
+                        .map(|i| prev.u[i] + alpha.alpha_f * (u[i] - prev.u[i]))
+                        .collect();
+                    let (a, v) = newmark(prev, u, dt, alpha);
+                    let am: Vec<f64> = (0..u.len())
+                        .map(|i| prev.a[i] + alpha.alpha_m * (a[i] - prev.a[i]))
+                        .collect();
+                    let vf: Vec<f64> = (0..u.len())
+                        .map(|i| prev.v[i] + alpha.alpha_f * (v[i] - prev.v[i]))
+                        .collect();
+                    (ua, Some((am, vf, dt, alpha)))
+                }
+            };
+            let tangent = it < params.max_iterations;
+            self.assemble(&u_eval, loads, tangent, &mut r)?;
+            if let Some((am, vf, dt, alpha)) = &inertia {
+                let mut m = vec![0.0; n];
+                // M (a + c v): every tied node carries the same value, so compress suffices.
+                let acc: Vec<f64> = (0..am.len())
+                    .map(|i| am[i] + self.damping * vf[i])
+                    .collect();
+                self.mass.mul_vec(&self.compress(&acc), &mut m);
+                for (ri, mi) in r.iter_mut().zip(&m) {
+                    *ri += mi;
+                }
+                if tangent {
+                    let (b, g) = (alpha.beta, alpha.gamma);
+                    let cm =
+                        alpha.alpha_m / (b * dt * dt) + self.damping * alpha.alpha_f * g / (b * dt);
+                    let kf = alpha.alpha_f;
+                    let mv = self.mass.values().to_vec();
+                    for (kv, m) in self.k.values_mut().iter_mut().zip(mv) {
+                        *kv = kf * *kv + cm * m;
+                    }
+                }
+            }
+            let norm = r
+                .iter()
+                .zip(&is_fixed)
+                .filter(|(_, f)| !**f)
+                .map(|(x, _)| x * x)
+                .sum::<f64>()
+                .sqrt();
+            info.residuals.push(norm);
+            info.seconds.0 += t0.elapsed().as_secs_f64();
+            if !norm.is_finite() {
+                return Err(ShellError::Newton {
+                    iterations: it,
+                    residuals: info.residuals,
+                    detail: "the residual is not finite".into(),
+                });
+            }
+            let first = *r0.get_or_insert(norm);
+            if it > 0 && (norm <= params.rtol * first || norm <= params.atol) {
+                return Ok(info);
+            }
+            if it == params.max_iterations {
+                break;
+            }
+            let t1 = std::time::Instant::now();
+            let mut rhs: Vec<f64> = r.iter().map(|x| -x).collect();
+            let zeros = vec![0.0; self.fixed.len()];
+            apply_dirichlet(&mut self.k, &mut rhs, &self.fixed, &zeros);
+            if self.lu.is_none() {
+                self.lu = Some(SparseLu::analyze(&self.k)?);
+            }
+            let lu = self.lu.as_mut().expect("analyzed");
+            lu.factor(&self.k)?;
+            lu.solve_in_place(&mut rhs);
+            info.seconds.1 += t1.elapsed().as_secs_f64();
+            self.expand(&rhs, &mut du_node);
+            let (mut dn, mut un) = (0.0, 0.0);
+            for (ui, di) in u.iter_mut().zip(&du_node) {
+                *ui += di;
+                dn += di * di;
+                un += *ui * *ui;
+            }
+            if dn.sqrt() <= params.dtol * un.sqrt() && it > 0 {
+                info.residuals.push(f64::NAN);
+                info.residuals.pop();
+                return Ok(info);
+            }
+        }
+        Err(ShellError::Newton {
+            iterations: params.max_iterations,
+            residuals: info.residuals,
+            detail: format!(
+                "no convergence to rtol {:e} / atol {:e}",
+                params.rtol, params.atol
+            ),
+        })
+    }
+}
+
+/// q = (a₁, a₂, a₁₁, a₂₂, a₁₂) from the basis and control points (plus displacements).
+fn geometric_q(b: &SurfaceBasis, x0: &[V3], offset: usize, u: Option<&[f64]>) -> [V3; 5] {
+    let mut q = [[0.0; 3]; 5];
+    let order = [1, 2, 3, 4, 5];
+    for (k, &i) in b.index.iter().enumerate() {
+        let n = i + offset;
+        let x: V3 = match u {
+            Some(u) => std::array::from_fn(|c| x0[n][c] + u[3 * n + c]),
+            None => x0[n],
+        };
+        for (r, &o) in order.iter().enumerate() {
+            let w = b.d[o][k];
+            for c in 0..3 {
+                q[r][c] += w * x[c];
+            }
+        }
+    }
+    q
+}
+
+/// The element residual (internal minus external) and tangent.
+#[allow(clippy::too_many_arguments)]
+fn element(
+    el: &Element,
+    qps: &[QuadPoint],
+    x0: &[V3],
+    u: &[f64],
+    section: &Section,
+    pressure: f64,
+    area_force: V3,
+    qp_forces: Option<&[f64]>,
+    mut ke: Option<&mut [f64]>,
+    fe: &mut [f64],
+) -> Result<f64, ShellError> {
+    let nb = el.nodes.len();
+    let n = 3 * nb;
+    let xs: Vec<V3> = el
+        .nodes
+        .iter()
+        .map(|&g| std::array::from_fn(|c| x0[g][c] + u[3 * g + c]))
+        .collect();
+    let mut h = [0.0; 225];
+    let mut energy = 0.0;
+    let mut ha = vec![0.0; 45];
+    for (iq, q) in qps.iter().enumerate() {
+        let mut qv = [[0.0; 3]; 5];
+        for a in 0..nb {
+            for r in 0..5 {
+                let w = q.basis[r + 1][a];
+                for c in 0..3 {
+                    qv[r][c] += w * xs[a][c];
+                }
+            }
+        }
+        let da = q.w * q.reference.area;
+        let (w, g) =
+            energy_derivatives(section, &q.reference, &qv, ke.is_some().then_some(&mut h))?;
+        energy += w * da;
+        for a in 0..nb {
+            for i in 0..3 {
+                let mut s = 0.0;
+                for r in 0..5 {
+                    s += q.basis[r + 1][a] * g[3 * r + i];
+                }
+                fe[3 * a + i] += da * s;
+            }
+        }
+        // External: dead area force, qp force, follower pressure.
+        let fq: V3 = match qp_forces {
+            Some(f) => [f[3 * iq], f[3 * iq + 1], f[3 * iq + 2]],
+            None => [0.0; 3],
+        };
+        let at = cross(&qv[0], &qv[1]);
+        for a in 0..nb {
+            let ra = q.basis[0][a];
+            for c in 0..3 {
+                fe[3 * a + c] -= ra * (area_force[c] * da + fq[c] + pressure * at[c] * q.w);
+            }
+        }
+        if let Some(ke) = ke.as_deref_mut() {
+            for a in 0..nb {
+                // ha[i][(s, j)] = Σ_r N_r(a) H[3r+i][3s+j].
+                ha.iter_mut().for_each(|v| *v = 0.0);
+                for r in 0..5 {
+                    let nr = q.basis[r + 1][a];
+                    if nr == 0.0 {
+                        continue;
+                    }
+                    for i in 0..3 {
+                        let row = &h[15 * (3 * r + i)..15 * (3 * r + i) + 15];
+                        for (x, y) in ha[15 * i..15 * i + 15].iter_mut().zip(row) {
+                            *x += nr * y;
+                        }
+                    }
+                }
+                for b in 0..nb {
+                    let nbs = [
+                        q.basis[1][b],
+                        q.basis[2][b],
+                        q.basis[3][b],
+                        q.basis[4][b],
+                        q.basis[5][b],
+                    ];
+                    for i in 0..3 {
+                        let hrow = &ha[15 * i..15 * i + 15];
+                        for j in 0..3 {
+                            let mut s = 0.0;
+                            for (sidx, ns) in nbs.iter().enumerate() {
+                                s += hrow[3 * sidx + j] * ns;
+                            }
+                            ke[(3 * a + i) * n + 3 * b + j] += da * s;
+                        }
+                    }
+                }
+                if pressure != 0.0 {
+                    // −p w R_a (−[a₂]× R_b,u + [a₁]× R_b,v).
+                    let ra = q.basis[0][a] * pressure * q.w;
+                    for b in 0..nb {
+                        let (bu, bv) = (q.basis[1][b], q.basis[2][b]);
+                        // d(ã) = δa₁ × a₂ + a₁ × δa₂ with δa₁ = R_b,u e_j, δa₂ = R_b,v e_j.
+                        for j in 0..3 {
+                            let mut e = [0.0; 3];
+                            e[j] = 1.0;
+                            let t1 = cross(&e, &qv[1]);
+                            let t2 = cross(&qv[0], &e);
+                            for i in 0..3 {
+                                ke[(3 * a + i) * n + 3 * b + j] -= ra * (bu * t1[i] + bv * t2[i]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(energy)
+}
+
+/// Consistent nodal forces of a dead load per unit reference length along `edges`.
+fn edge_load_vector(s: &NurbsSurface<3>, edges: &[Face], force: &V3) -> Vec<(usize, V3)> {
+    let mut out: BTreeMap<usize, V3> = BTreeMap::new();
+    let (ku, kv) = s.knot_vectors();
+    let mut ws = s.workspace(2);
+    let mut b = SurfaceBasis::default();
+    for f in edges {
+        let (along, fixed) = if f.dir == 0 { (kv, ku) } else { (ku, kv) };
+        let (lo, hi) = fixed.domain();
+        let at = if f.upper { hi } else { lo };
+        let g = GaussLegendre::new(along.degree() + 2);
+        for (_, a, bb) in along.elements() {
+            for (&x, &w) in g.nodes.iter().zip(&g.weights) {
+                let t = a + 0.5 * (x + 1.0) * (bb - a);
+                let (u, v) = if f.dir == 0 { (at, t) } else { (t, at) };
+                s.basis_with(u, v, &mut ws, &mut b);
+                let dk = if f.dir == 0 { 2 } else { 1 };
+                let mut tan = [0.0; 3];
+                for (i, r) in b.index.iter().zip(&b.d[dk]) {
+                    for c in 0..3 {
+                        tan[c] += r * s.points()[*i][c];
+                    }
+                }
+                let ds = (tan[0] * tan[0] + tan[1] * tan[1] + tan[2] * tan[2]).sqrt()
+                    * w
+                    * 0.5
+                    * (bb - a);
+                for (i, r) in b.index.iter().zip(&b.d[0]) {
+                    let e = out.entry(*i).or_insert([0.0; 3]);
+                    for c in 0..3 {
+                        e[c] += r * force[c] * ds;
+                    }
+                }
+            }
+        }
+    }
+    out.into_iter().collect()
+}
+
+/// The faces of a named edge (or `u0 … v1`).
+fn edge_faces(p: &Patch, name: &str) -> Result<Vec<Face>, String> {
+    if let Some(f) = p.edges.get(name) {
+        return Ok(f.clone());
+    }
+    iga::io::parse_face(name, 2, name)
+        .map(|f| vec![f])
+        .map_err(|_| {
+            format!(
+                "patch `{}` has no edge `{name}` (named: {}; or u0, u1, v0, v1)",
+                p.name,
+                p.edges.keys().cloned().collect::<Vec<_>>().join(", ")
+            )
+        })
+}
+
+/// The local indices of control-point rows parallel to an edge: depth 1 gives the edge row,
+/// depth 2 the edge row then the next one.
+fn edge_rows(s: &NurbsSurface<3>, f: Face, depth: usize) -> Vec<Vec<usize>> {
+    let (ku, kv) = s.knot_vectors();
+    let (nu, nv) = (ku.num_basis(), kv.num_basis());
+    (0..depth)
+        .map(|k| {
+            if f.dir == 0 {
+                let i = if f.upper { nu - 1 - k } else { k };
+                (0..nv).map(|j| i + nu * j).collect()
+            } else {
+                let j = if f.upper { nv - 1 - k } else { k };
+                (0..nu).map(|i| i + nu * j).collect()
+            }
+        })
+        .collect()
+}
+
+fn dist(a: &V3, b: &V3) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn bbox_size(x: &[V3]) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in x {
+        for c in 0..3 {
+            lo[c] = lo[c].min(p[c]);
+            hi[c] = hi[c].max(p[c]);
+        }
+    }
+    dist(&lo, &hi)
+}
+
+/// Positions in the value array of every (row a, column b) entry of a dense block over `dofs`
+/// (row-major).
+fn scatter_map(pattern: &SymbolicSparseColMat<usize>, dofs: &[usize]) -> Vec<usize> {
+    let cp = pattern.col_ptr();
+    let ri = pattern.row_idx();
+    let n = dofs.len();
+    let mut map = vec![0; n * n];
+    for (b, &j) in dofs.iter().enumerate() {
+        let rows = &ri[cp[j]..cp[j + 1]];
+        for (a, &i) in dofs.iter().enumerate() {
+            map[a * n + b] = cp[j] + rows.binary_search(&i).expect("in the pattern");
+        }
+    }
+    map
+}

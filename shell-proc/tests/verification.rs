@@ -1,0 +1,37 @@
+//! The quick versions of the shell's verification checks (the full ones: `shell-proc verify`).
+
+fn assert_check(name: &str) {
+    let rows = shell_proc::verify::run(name, true).unwrap();
+    assert!(!rows.is_empty());
+    for r in &rows {
+        eprintln!(
+            "{} {}: {:.6e} vs {:.6e} ({:.2e})",
+            r.case, r.quantity, r.computed, r.reference, r.error
+        );
+        assert!(r.pass, "{r:?}");
+    }
+}
+
+/// Scordelis–Lo roof, cubic 4×4 and 8×8 quarter models: 0.3006 within 1 %.
+#[test]
+fn scordelis_lo_roof() {
+    assert_check("scordelis-lo");
+}
+
+/// Pinched cylinder with rigid diaphragms, quartic 12×12 eighth model: 1.8248e-5 within 2 %.
+#[test]
+fn pinched_cylinder() {
+    assert_check("pinched-cylinder");
+}
+
+/// Closed pinched hemisphere, cubic 12×12 quarter model: 0.0924 within 2 %.
+#[test]
+fn pinched_hemisphere() {
+    assert_check("hemisphere");
+}
+
+/// Sze, Liu & Lo (2004) cantilever under end shear, cubic 8×1: tip displacements within 1 %.
+#[test]
+fn cantilever_under_end_shear() {
+    assert_check("cantilever-shear");
+}
