@@ -128,7 +128,8 @@ pub struct NewtonParams {
     pub rtol: f64,
     /// … or ‖r‖ ≤ atol (dyn) …
     pub atol: f64,
-    /// … or the last correction ‖δu‖ ≤ dtol ‖u‖.
+    /// … or the last correction ‖δu‖ ≤ dtol ‖u‖. (Also converged: a residual that fell by
+    /// 1e6 and then stopped falling, the round-off floor.)
     pub dtol: f64,
 }
 
@@ -801,6 +802,28 @@ impl Shell {
         }
     }
 
+    /// The acceleration in equilibrium with `loads` at displacement `u` and velocity `v` (node
+    /// space): M a = f_ext − f_int − c M v, zero on fixed unknowns. The consistent start of a
+    /// generalized-α run from a deformed state.
+    ///
+    /// # Errors
+    /// Degenerate elements; a singular mass matrix (zero density).
+    pub fn initial_acceleration(&mut self, u: &[f64], v: &[f64], loads: &Loads) -> Result<Vec<f64>, ShellError> {
+        let mut r = vec![0.0; self.num_dofs];
+        self.assemble(u, loads, false, &mut r)?;
+        let mut rhs: Vec<f64> = r.iter().map(|x| -x).collect();
+        let mut m = self.mass.clone();
+        let zeros = vec![0.0; self.fixed.len()];
+        apply_dirichlet(&mut m, &mut rhs, &self.fixed, &zeros);
+        SparseLu::new(&m)?.solve_in_place(&mut rhs);
+        let mut a = vec![0.0; u.len()];
+        self.expand(&rhs, &mut a);
+        for (ai, vi) in a.iter_mut().zip(v) {
+            *ai -= self.damping * vi;
+        }
+        Ok(a)
+    }
+
     /// One generalized-α step from `prev` to `next` (`next.u` holds the initial guess, e.g.
     /// [`predict`]); `loads` act at n+αf.
     ///
@@ -904,6 +927,11 @@ impl Shell {
             }
             let first = *r0.get_or_insert(norm);
             if it > 0 && (norm <= params.rtol * first || norm <= params.atol) {
+                return Ok(info);
+            }
+            // Round-off floor: the residual fell by 1e6 and stopped falling (a good predictor
+            // makes r₀ small, so rtol × r₀ can lie below the floor).
+            if it >= 2 && norm <= 1e-6 * first && norm > 0.5 * info.residuals[it - 1] {
                 return Ok(info);
             }
             if it == params.max_iterations {
@@ -1184,4 +1212,136 @@ fn scatter_map(pattern: &SymbolicSparseColMat<usize>, dofs: &[usize]) -> Vec<usi
         }
     }
     map
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::Material;
+    use crate::verify::{arc, refine};
+
+    fn curved_shell(material: Material, n: usize) -> Shell {
+        // A perturbed rational cylinder section, cubic: a generic curved patch.
+        let a = arc(2.0, 1.2);
+        let line = iga::curve::NurbsCurve::new(
+            iga::knots::KnotVector::uniform(1, 1),
+            vec![[0.0], [1.5]],
+            vec![1.0, 1.0],
+        )
+        .unwrap();
+        let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap();
+        let s = refine(s, 3, n, n);
+        let pts: Vec<V3> = s
+            .points()
+            .iter()
+            .enumerate()
+            .map(|(i, p)| [p[0] + 0.03 * (i as f64).sin(), p[1], p[2] + 0.02 * (1.7 * i as f64).cos()])
+            .collect();
+        let (ku, kv) = s.knot_vectors();
+        let s = NurbsSurface::new(ku.clone(), kv.clone(), pts, s.weights().to_vec()).unwrap();
+        Shell::new(
+            vec![Patch {
+                name: "p".into(),
+                surface: s,
+                edges: BTreeMap::new(),
+            }],
+            Section::new(material, 0.05, 3),
+            1.0,
+            0.0,
+            &[Constraint::Clamped {
+                patch: "p".into(),
+                edge: "u0".into(),
+            }],
+        )
+        .unwrap()
+    }
+
+    /// K δ against central differences of the residual, with a follower pressure, at a finite
+    /// displacement, for each material.
+    #[test]
+    fn tangent_matches_finite_differences_of_the_residual() {
+        for m in [
+            Material::st_venant_kirchhoff(1e6, 0.3).unwrap(),
+            Material::neo_hookean(4e5).unwrap(),
+            Material::fung(2.0e6, 2.0e5, 100.0).unwrap(),
+        ] {
+            let mut shell = curved_shell(m, 3);
+            let nn = shell.num_nodes();
+            let u: Vec<f64> = (0..3 * nn).map(|i| 0.01 * ((0.37 * i as f64).sin())).collect();
+            let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
+            let loads = Loads {
+                pressure: vec![3e3],
+                area_force: [10.0, -5.0, 2.0],
+                ..Loads::default()
+            };
+            let k = shell.tangent(&u, &loads).unwrap().clone();
+            let h = 1e-6;
+            let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
+            let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
+            let rp = shell.residual(&up, &loads).unwrap();
+            let rm = shell.residual(&um, &loads).unwrap();
+            // No ties here: unknown space = node space.
+            assert_eq!(shell.num_dofs(), 3 * nn);
+            let mut kd = vec![0.0; 3 * nn];
+            k.mul_vec(&dir, &mut kd);
+            let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            for i in 0..3 * nn {
+                let fd = (rp[i] - rm[i]) / (2.0 * h);
+                assert!((fd - kd[i]).abs() <= 1e-6 * scale, "{m:?} row {i}: K δ {} vs FD {fd}", kd[i]);
+            }
+        }
+    }
+
+    /// The residual is the gradient of the strain energy (no loads).
+    #[test]
+    fn residual_is_the_energy_gradient() {
+        let mut shell = curved_shell(Material::fung(2.0e6, 2.0e5, 100.0).unwrap(), 2);
+        let nn = shell.num_nodes();
+        let u: Vec<f64> = (0..3 * nn).map(|i| 0.02 * ((0.53 * i as f64).cos())).collect();
+        let r = shell.residual(&u, &Loads::default()).unwrap();
+        let dir: Vec<f64> = (0..3 * nn).map(|i| (0.29 * i as f64).sin()).collect();
+        let h = 1e-6;
+        let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
+        let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
+        let fd = (shell.strain_energy(&up).unwrap() - shell.strain_energy(&um).unwrap()) / (2.0 * h);
+        let rd: f64 = r.iter().zip(&dir).map(|(a, b)| a * b).sum();
+        assert!((fd - rd).abs() <= 1e-6 * rd.abs(), "{rd} vs {fd}");
+    }
+
+    #[test]
+    fn bad_edges_and_c0_patches_are_refused() {
+        let shell = |c: Constraint| {
+            let a = arc(1.0, 1.0);
+            let line = iga::curve::NurbsCurve::new(iga::knots::KnotVector::uniform(1, 1), vec![[0.0], [1.0]], vec![1.0, 1.0]).unwrap();
+            let s = refine(NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap(), 2, 2, 2);
+            Shell::new(
+                vec![Patch { name: "p".into(), surface: s, edges: BTreeMap::new() }],
+                Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
+                1.0,
+                0.0,
+                &[c],
+            )
+        };
+        let e = shell(Constraint::Clamped { patch: "p".into(), edge: "free".into() }).err().unwrap().to_string();
+        assert!(e.contains("constraint[0].edge") && e.contains("free"), "{e}");
+        let e = shell(Constraint::Clamped { patch: "q".into(), edge: "u0".into() }).err().unwrap().to_string();
+        assert!(e.contains("no patch `q`"), "{e}");
+        let e = shell(Constraint::Merge { patch: "p".into(), edge: "u0".into() }).err().unwrap().to_string();
+        assert!(e.contains("not degenerate"), "{e}");
+        // A C⁰ knot (multiplicity = degree) inside a patch.
+        let a = arc(1.0, 1.0).insert_knot(0.5).unwrap().insert_knot(0.5).unwrap();
+        let line = iga::curve::NurbsCurve::new(iga::knots::KnotVector::uniform(1, 1), vec![[0.0], [1.0]], vec![1.0, 1.0]).unwrap();
+        let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap().elevate_degree(1);
+        let e = Shell::new(
+            vec![Patch { name: "p".into(), surface: s, edges: BTreeMap::new() }],
+            Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
+            1.0,
+            0.0,
+            &[],
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(e.contains("C¹"), "{e}");
+    }
 }

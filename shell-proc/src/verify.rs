@@ -9,6 +9,7 @@
 //! | `pinched-cylinder` | radial displacement under the load 1.8248e-5 within 2 % |
 //! | `hemisphere` | radial displacement at a load point 0.0924 within 2 % |
 //! | `cantilever-shear` | Sze et al. 2004 tip displacements at P/P_max = 0.2, 0.6, 1 within 1 % |
+//! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
 //! Geometry: quarter/eighth models with the symmetry constraints of [`crate::shell`] on exact
 //! rational quadratic arcs, degree-elevated and refined uniformly.
@@ -26,7 +27,8 @@ pub use protocol::verify::Check;
 use crate::ShellError;
 use crate::kinematics::Section;
 use crate::material::Material;
-use crate::shell::{Constraint, EdgeLoad, Loads, NewtonParams, Patch, PointLoad, Shell};
+use crate::shell::{Constraint, EdgeLoad, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict};
+use protocol::message::GenAlpha;
 
 /// Names of the checks, in ladder order.
 pub const CHECKS: &[&str] = &[
@@ -46,6 +48,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "pinched-cylinder" => pinched_cylinder(quick),
         "hemisphere" => hemisphere(quick),
         "cantilever-shear" => cantilever_shear(quick),
+        "plate-vibration" => plate_vibration(quick),
         _ => Err(ShellError::param(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -324,5 +327,116 @@ fn cantilever_shear(quick: bool) -> Result<Vec<Check>, ShellError> {
             tol,
         ));
     }
+    Ok(rows)
+}
+
+/// A simply supported square plate (side 1, t = 0.01, E = 1e6, ν = 0.3, ρ = 1), cubic `n` × `n`,
+/// released from rest in the shape w = A sin πx sin πy (on the control net) and integrated with
+/// generalized-α (`rho_inf`) for `steps` steps of `steps_per_period` per analytic period.
+/// Returns the centre deflection history and the total energy history.
+///
+/// # Errors
+/// Solver failures.
+pub fn plate_free_vibration(
+    n: usize,
+    amplitude: f64,
+    rho_inf: f64,
+    steps: usize,
+    steps_per_period: usize,
+) -> Result<(f64, Vec<f64>, Vec<f64>), ShellError> {
+    let (a, t, e, nu, rho): (f64, f64, f64, f64, f64) = (1.0, 0.01, 1e6, 0.3, 1.0);
+    let d = e * t * t * t / (12.0 * (1.0 - nu * nu));
+    let omega = 2.0 * PI * PI / (a * a) * (d / (rho * t)).sqrt();
+    let s = NurbsSurface::tensor(&segment(a), &segment(a), |x, y| [x[0], y[0], 0.0]).expect("valid");
+    let s = refine(s, 3, n, n);
+    let mut shell = Shell::new(
+        vec![patch("s", s)],
+        Section::new(Material::st_venant_kirchhoff(e, nu)?, t, 1),
+        rho,
+        0.0,
+        &["u0", "u1", "v0", "v1"].map(|edge| fixed(edge, &[0, 1, 2])),
+    )?;
+    let nn = shell.num_nodes();
+    let mut u0 = vec![0.0; 3 * nn];
+    for (k, x) in shell.reference_points().iter().enumerate() {
+        u0[3 * k + 2] = amplitude * (PI * x[0]).sin() * (PI * x[1]).sin();
+    }
+    let loads = Loads::default();
+    let v0 = vec![0.0; 3 * nn];
+    let a0 = shell.initial_acceleration(&u0, &v0, &loads)?;
+    let mut state = State { u: u0, v: v0, a: a0 };
+    let dt = 2.0 * PI / omega / steps_per_period as f64;
+    let alpha = GenAlpha::from_rho_inf(rho_inf);
+    let params = NewtonParams {
+        rtol: 1e-12,
+        atol: 1e-14,
+        ..NewtonParams::default()
+    };
+    let energy = |shell: &mut Shell, st: &State| -> Result<f64, ShellError> {
+        Ok(shell.strain_energy(&st.u)? + shell.kinetic_energy(&st.v))
+    };
+    let mut w = vec![shell.point(0, [0.5, 0.5], &state.u).1[2]];
+    let mut en = vec![energy(&mut shell, &state)?];
+    for _ in 0..steps {
+        let mut next = predict(&state, dt, alpha);
+        shell.step(&state, &mut next, dt, alpha, &loads, &params)?;
+        state = next;
+        w.push(shell.point(0, [0.5, 0.5], &state.u).1[2]);
+        en.push(energy(&mut shell, &state)?);
+    }
+    Ok((omega, w, en))
+}
+
+/// The mean period from the upward zero crossings of `w` (linear interpolation), in steps.
+fn period_in_steps(w: &[f64]) -> f64 {
+    let mut crossings = Vec::new();
+    for k in 1..w.len() {
+        if w[k - 1] < 0.0 && w[k] >= 0.0 {
+            crossings.push(k as f64 - 1.0 + w[k - 1] / (w[k - 1] - w[k]));
+        }
+    }
+    let m = crossings.len();
+    (crossings[m - 1] - crossings[0]) / (m - 1) as f64
+}
+
+fn plate_vibration(quick: bool) -> Result<Vec<Check>, ShellError> {
+    let n = if quick { 4 } else { 8 };
+    let per = 100;
+    let mut rows = Vec::new();
+    // Frequency and energy: small amplitude (1e-3 t), ρ∞ = 1, 1,000 steps (10 periods).
+    let (omega, w, en) = plate_free_vibration(n, 1e-5, 1.0, 1000, per)?;
+    let period = period_in_steps(&w) / per as f64; // in analytic periods
+    rows.push(Check::new(
+        "plate-vibration",
+        format!("first frequency / analytic 2π²√(D/ρt) = {omega:.4} rad/s, cubic {n}×{n}"),
+        1.0 / period,
+        1.0,
+        0.01,
+    ));
+    let drift = en.iter().map(|e| ((e - en[0]) / en[0]).abs()).fold(0.0, f64::max);
+    rows.push(Check::new(
+        "plate-vibration",
+        "max relative energy drift over 1,000 steps, ρ∞ = 1".into(),
+        drift,
+        0.0,
+        1e-6,
+    ));
+    // Large amplitude (10 t, membrane stiffening), ρ∞ = 0.5: the motion stays bounded — the
+    // energy at the step ends never exceeds its initial value (generalized-α dissipates the
+    // high modes; its algorithmic energy is not the physical one step by step).
+    let (_, w, en) = plate_free_vibration(n, 0.1, 0.5, if quick { 100 } else { 1000 }, per)?;
+    let peak = en.iter().fold(0.0f64, |m, e| m.max(*e)) / en[0];
+    let wmax = w.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    rows.push(Check::new(
+        "plate-vibration",
+        format!(
+            "max E/E₀ − 1, amplitude 10 t, ρ∞ = 0.5 (E_end/E₀ = {:.3}, max |w|/A = {:.3})",
+            en.last().expect("steps") / en[0],
+            wmax / 0.1
+        ),
+        (peak - 1.0).max(0.0),
+        0.0,
+        1e-6,
+    ));
     Ok(rows)
 }
