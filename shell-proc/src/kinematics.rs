@@ -130,11 +130,7 @@ impl Section {
     ///
     /// # Errors
     /// A degenerate current metric.
-    pub fn resultants(
-        &self,
-        r: &Reference,
-        s: &[f64; 6],
-    ) -> Result<SectionResponse, ShellError> {
+    pub fn resultants(&self, r: &Reference, s: &[f64; 6]) -> Result<SectionResponse, ShellError> {
         let mut sig = [0.0; 6];
         let mut d = [[0.0; 6]; 6];
         let mut w = 0.0;

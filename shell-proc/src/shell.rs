@@ -802,13 +802,113 @@ impl Shell {
         }
     }
 
+    /// Static equilibrium with one displacement prescribed and the pressure as the unknown that
+    /// holds it (displacement control, which passes limit points): `loads.pressure` is
+    /// multiplied by the load factor `p` (updated), `dof` = (control point, component) is driven
+    /// to `target`. Bordered Newton: K Δu + (∂r/∂p) Δp = −r, Δu_k = target − u_k, solved by two
+    /// back-substitutions with one factorization.
+    ///
+    /// # Errors
+    /// As [`solve_static`](Self::solve_static); a controlled component that is fixed or tied.
+    pub fn solve_displacement_control(
+        &mut self,
+        u: &mut [f64],
+        loads: &Loads,
+        p: &mut f64,
+        dof: (usize, usize),
+        target: f64,
+        params: &NewtonParams,
+    ) -> Result<NewtonInfo, ShellError> {
+        let k = self.dof_of[3 * dof.0 + dof.1];
+        if self.fixed.binary_search(&k).is_ok() {
+            return Err(ShellError::param(
+                "control",
+                format!("control point {} component {} is fixed", dof.0, dof.1),
+            ));
+        }
+        let scaled = |f: f64| Loads {
+            pressure: loads.pressure.iter().map(|x| x * f).collect(),
+            ..loads.clone()
+        };
+        let n = self.num_dofs;
+        let mut info = NewtonInfo::default();
+        let mut r = vec![0.0; n];
+        let mut r1 = vec![0.0; n];
+        let mut du = vec![0.0; u.len()];
+        let mut first = None;
+        let zeros = vec![0.0; self.fixed.len()];
+        for it in 0..=params.max_iterations {
+            // ∂r/∂p = r(p + 1) − r(p) (r is affine in p).
+            self.assemble(u, &scaled(*p + 1.0), false, &mut r1)?;
+            self.assemble(u, &scaled(*p), true, &mut r)?;
+            let gap = target - u[3 * dof.0 + dof.1];
+            let mut is_fixed = vec![false; n];
+            for &d in &self.fixed {
+                is_fixed[d] = true;
+            }
+            let norm = r
+                .iter()
+                .zip(&is_fixed)
+                .filter(|(_, f)| !**f)
+                .map(|(x, _)| x * x)
+                .sum::<f64>()
+                .sqrt();
+            info.residuals.push(norm);
+            // The reference is the largest residual seen (the first is 0 from a converged
+            // state whose control value just changed).
+            let f0 = first.map_or(norm, |f: f64| f.max(norm)).max(1e-300);
+            first = Some(f0);
+            if it > 0
+                && gap.abs() <= 1e-14 * target.abs().max(1e-300)
+                && (norm <= params.rtol * f0
+                    || norm <= params.atol
+                    || (it >= 2 && norm <= 1e-6 * f0 && norm > 0.5 * info.residuals[it - 1]))
+            {
+                return Ok(info);
+            }
+            if !norm.is_finite() || it == params.max_iterations {
+                break;
+            }
+            let mut a: Vec<f64> = r.iter().map(|x| -x).collect();
+            let mut b: Vec<f64> = (0..n).map(|i| r[i] - r1[i]).collect();
+            apply_dirichlet(&mut self.k, &mut a, &self.fixed, &zeros);
+            for &d in &self.fixed {
+                b[d] = 0.0;
+            }
+            if self.lu.is_none() {
+                self.lu = Some(SparseLu::analyze(&self.k)?);
+            }
+            let lu = self.lu.as_mut().expect("analyzed");
+            lu.factor(&self.k)?;
+            lu.solve_in_place(&mut a);
+            lu.solve_in_place(&mut b);
+            let dp = (gap - a[k]) / b[k];
+            let x: Vec<f64> = (0..n).map(|i| a[i] + dp * b[i]).collect();
+            self.expand(&x, &mut du);
+            for (ui, di) in u.iter_mut().zip(&du) {
+                *ui += di;
+            }
+            *p += dp;
+        }
+        Err(ShellError::Newton {
+            iterations: params.max_iterations,
+            residuals: info.residuals,
+            detail: format!("displacement control to {target:e} did not converge"),
+        })
+    }
+
     /// The acceleration in equilibrium with `loads` at displacement `u` and velocity `v` (node
     /// space): M a = f_ext − f_int − c M v, zero on fixed unknowns. The consistent start of a
     /// generalized-α run from a deformed state.
     ///
     /// # Errors
     /// Degenerate elements; a singular mass matrix (zero density).
-    pub fn initial_acceleration(&mut self, u: &[f64], v: &[f64], loads: &Loads) -> Result<Vec<f64>, ShellError> {
+    pub fn initial_acceleration(
+        &mut self,
+        u: &[f64],
+        v: &[f64],
+        loads: &Loads,
+    ) -> Result<Vec<f64>, ShellError> {
         let mut r = vec![0.0; self.num_dofs];
         self.assemble(u, loads, false, &mut r)?;
         let mut rhs: Vec<f64> = r.iter().map(|x| -x).collect();
@@ -1235,7 +1335,13 @@ mod tests {
             .points()
             .iter()
             .enumerate()
-            .map(|(i, p)| [p[0] + 0.03 * (i as f64).sin(), p[1], p[2] + 0.02 * (1.7 * i as f64).cos()])
+            .map(|(i, p)| {
+                [
+                    p[0] + 0.03 * (i as f64).sin(),
+                    p[1],
+                    p[2] + 0.02 * (1.7 * i as f64).cos(),
+                ]
+            })
             .collect();
         let (ku, kv) = s.knot_vectors();
         let s = NurbsSurface::new(ku.clone(), kv.clone(), pts, s.weights().to_vec()).unwrap();
@@ -1267,7 +1373,9 @@ mod tests {
         ] {
             let mut shell = curved_shell(m, 3);
             let nn = shell.num_nodes();
-            let u: Vec<f64> = (0..3 * nn).map(|i| 0.01 * ((0.37 * i as f64).sin())).collect();
+            let u: Vec<f64> = (0..3 * nn)
+                .map(|i| 0.01 * ((0.37 * i as f64).sin()))
+                .collect();
             let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
             let loads = Loads {
                 pressure: vec![3e3],
@@ -1287,7 +1395,11 @@ mod tests {
             let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
             for i in 0..3 * nn {
                 let fd = (rp[i] - rm[i]) / (2.0 * h);
-                assert!((fd - kd[i]).abs() <= 1e-6 * scale, "{m:?} row {i}: K δ {} vs FD {fd}", kd[i]);
+                assert!(
+                    (fd - kd[i]).abs() <= 1e-6 * scale,
+                    "{m:?} row {i}: K δ {} vs FD {fd}",
+                    kd[i]
+                );
             }
         }
     }
@@ -1297,13 +1409,16 @@ mod tests {
     fn residual_is_the_energy_gradient() {
         let mut shell = curved_shell(Material::fung(2.0e6, 2.0e5, 100.0).unwrap(), 2);
         let nn = shell.num_nodes();
-        let u: Vec<f64> = (0..3 * nn).map(|i| 0.02 * ((0.53 * i as f64).cos())).collect();
+        let u: Vec<f64> = (0..3 * nn)
+            .map(|i| 0.02 * ((0.53 * i as f64).cos()))
+            .collect();
         let r = shell.residual(&u, &Loads::default()).unwrap();
         let dir: Vec<f64> = (0..3 * nn).map(|i| (0.29 * i as f64).sin()).collect();
         let h = 1e-6;
         let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
         let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
-        let fd = (shell.strain_energy(&up).unwrap() - shell.strain_energy(&um).unwrap()) / (2.0 * h);
+        let fd =
+            (shell.strain_energy(&up).unwrap() - shell.strain_energy(&um).unwrap()) / (2.0 * h);
         let rd: f64 = r.iter().zip(&dir).map(|(a, b)| a * b).sum();
         assert!((fd - rd).abs() <= 1e-6 * rd.abs(), "{rd} vs {fd}");
     }
@@ -1312,28 +1427,78 @@ mod tests {
     fn bad_edges_and_c0_patches_are_refused() {
         let shell = |c: Constraint| {
             let a = arc(1.0, 1.0);
-            let line = iga::curve::NurbsCurve::new(iga::knots::KnotVector::uniform(1, 1), vec![[0.0], [1.0]], vec![1.0, 1.0]).unwrap();
-            let s = refine(NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap(), 2, 2, 2);
+            let line = iga::curve::NurbsCurve::new(
+                iga::knots::KnotVector::uniform(1, 1),
+                vec![[0.0], [1.0]],
+                vec![1.0, 1.0],
+            )
+            .unwrap();
+            let s = refine(
+                NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap(),
+                2,
+                2,
+                2,
+            );
             Shell::new(
-                vec![Patch { name: "p".into(), surface: s, edges: BTreeMap::new() }],
+                vec![Patch {
+                    name: "p".into(),
+                    surface: s,
+                    edges: BTreeMap::new(),
+                }],
                 Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
                 1.0,
                 0.0,
                 &[c],
             )
         };
-        let e = shell(Constraint::Clamped { patch: "p".into(), edge: "free".into() }).err().unwrap().to_string();
-        assert!(e.contains("constraint[0].edge") && e.contains("free"), "{e}");
-        let e = shell(Constraint::Clamped { patch: "q".into(), edge: "u0".into() }).err().unwrap().to_string();
+        let e = shell(Constraint::Clamped {
+            patch: "p".into(),
+            edge: "free".into(),
+        })
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(
+            e.contains("constraint[0].edge") && e.contains("free"),
+            "{e}"
+        );
+        let e = shell(Constraint::Clamped {
+            patch: "q".into(),
+            edge: "u0".into(),
+        })
+        .err()
+        .unwrap()
+        .to_string();
         assert!(e.contains("no patch `q`"), "{e}");
-        let e = shell(Constraint::Merge { patch: "p".into(), edge: "u0".into() }).err().unwrap().to_string();
+        let e = shell(Constraint::Merge {
+            patch: "p".into(),
+            edge: "u0".into(),
+        })
+        .err()
+        .unwrap()
+        .to_string();
         assert!(e.contains("not degenerate"), "{e}");
         // A C⁰ knot (multiplicity = degree) inside a patch.
-        let a = arc(1.0, 1.0).insert_knot(0.5).unwrap().insert_knot(0.5).unwrap();
-        let line = iga::curve::NurbsCurve::new(iga::knots::KnotVector::uniform(1, 1), vec![[0.0], [1.0]], vec![1.0, 1.0]).unwrap();
-        let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap().elevate_degree(1);
+        let a = arc(1.0, 1.0)
+            .insert_knot(0.5)
+            .unwrap()
+            .insert_knot(0.5)
+            .unwrap();
+        let line = iga::curve::NurbsCurve::new(
+            iga::knots::KnotVector::uniform(1, 1),
+            vec![[0.0], [1.0]],
+            vec![1.0, 1.0],
+        )
+        .unwrap();
+        let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]])
+            .unwrap()
+            .elevate_degree(1);
         let e = Shell::new(
-            vec![Patch { name: "p".into(), surface: s, edges: BTreeMap::new() }],
+            vec![Patch {
+                name: "p".into(),
+                surface: s,
+                edges: BTreeMap::new(),
+            }],
             Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
             1.0,
             0.0,

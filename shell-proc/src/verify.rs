@@ -9,6 +9,8 @@
 //! | `pinched-cylinder` | radial displacement under the load 1.8248e-5 within 2 % |
 //! | `hemisphere` | radial displacement at a load point 0.0924 within 2 % |
 //! | `cantilever-shear` | Sze et al. 2004 tip displacements at P/P_max = 0.2, 0.6, 1 within 1 % |
+//! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere, displacement control through the limit point): p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3, and p_max |
+//! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
 //! Geometry: quarter/eighth models with the symmetry constraints of [`crate::shell`] on exact
@@ -27,7 +29,9 @@ pub use protocol::verify::Check;
 use crate::ShellError;
 use crate::kinematics::Section;
 use crate::material::Material;
-use crate::shell::{Constraint, EdgeLoad, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict};
+use crate::shell::{
+    Constraint, EdgeLoad, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict,
+};
 use protocol::message::GenAlpha;
 
 /// Names of the checks, in ladder order.
@@ -49,6 +53,8 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "hemisphere" => hemisphere(quick),
         "cantilever-shear" => cantilever_shear(quick),
         "plate-vibration" => plate_vibration(quick),
+        "sphere-inflation" => sphere_inflation(quick),
+        "fung-tube" => fung_tube(quick),
         _ => Err(ShellError::param(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -347,7 +353,8 @@ pub fn plate_free_vibration(
     let (a, t, e, nu, rho): (f64, f64, f64, f64, f64) = (1.0, 0.01, 1e6, 0.3, 1.0);
     let d = e * t * t * t / (12.0 * (1.0 - nu * nu));
     let omega = 2.0 * PI * PI / (a * a) * (d / (rho * t)).sqrt();
-    let s = NurbsSurface::tensor(&segment(a), &segment(a), |x, y| [x[0], y[0], 0.0]).expect("valid");
+    let s =
+        NurbsSurface::tensor(&segment(a), &segment(a), |x, y| [x[0], y[0], 0.0]).expect("valid");
     let s = refine(s, 3, n, n);
     let mut shell = Shell::new(
         vec![patch("s", s)],
@@ -364,7 +371,11 @@ pub fn plate_free_vibration(
     let loads = Loads::default();
     let v0 = vec![0.0; 3 * nn];
     let a0 = shell.initial_acceleration(&u0, &v0, &loads)?;
-    let mut state = State { u: u0, v: v0, a: a0 };
+    let mut state = State {
+        u: u0,
+        v: v0,
+        a: a0,
+    };
     let dt = 2.0 * PI / omega / steps_per_period as f64;
     let alpha = GenAlpha::from_rho_inf(rho_inf);
     let params = NewtonParams {
@@ -413,7 +424,10 @@ fn plate_vibration(quick: bool) -> Result<Vec<Check>, ShellError> {
         1.0,
         0.01,
     ));
-    let drift = en.iter().map(|e| ((e - en[0]) / en[0]).abs()).fold(0.0, f64::max);
+    let drift = en
+        .iter()
+        .map(|e| ((e - en[0]) / en[0]).abs())
+        .fold(0.0, f64::max);
     rows.push(Check::new(
         "plate-vibration",
         "max relative energy drift over 1,000 steps, ρ∞ = 1".into(),
@@ -438,5 +452,160 @@ fn plate_vibration(quick: bool) -> Result<Vec<Check>, ShellError> {
         0.0,
         1e-6,
     ));
+    Ok(rows)
+}
+
+/// The quarter-hemisphere patch (u: equator → pole, v: x axis → y axis), degree `p`, `n` × `n`.
+fn hemisphere_patch(r: f64, p: usize, n: usize) -> NurbsSurface<3> {
+    let meridian = arc(r, 0.5 * PI);
+    let around = arc(1.0, 0.5 * PI);
+    let s = NurbsSurface::tensor(&meridian, &around, |m, c| [m[0] * c[0], m[0] * c[1], m[1]])
+        .expect("valid");
+    refine(s, p, n, n)
+}
+
+/// Drives the control point `node`'s component `comp` through `targets` (displacements) by
+/// displacement control with the pressure pattern `loads`; returns the pressure at each.
+fn pressure_path(
+    shell: &mut Shell,
+    loads: &Loads,
+    node: usize,
+    comp: usize,
+    targets: &[f64],
+) -> Result<Vec<f64>, ShellError> {
+    let mut u = vec![0.0f64; 3 * shell.num_nodes()];
+    let mut p = 0.0;
+    let mut out = Vec::new();
+    let mut last = 0.0f64;
+    for &t in targets {
+        // Sub-steps of at most 2 % of the radius-scale step to keep Newton in its basin.
+        let k = (((t - last) / 0.2).abs().ceil() as usize).max(1);
+        for i in 1..=k {
+            let tt = last + (t - last) * i as f64 / k as f64;
+            // Predictor: scale the displacement with the control value.
+            let base = u[3 * node + comp];
+            if base.abs() > 0.0 {
+                let f = tt / base;
+                u.iter_mut().for_each(|x| *x *= f);
+            }
+            shell.solve_displacement_control(
+                &mut u,
+                loads,
+                &mut p,
+                (node, comp),
+                tt,
+                &NewtonParams::default(),
+            )?;
+        }
+        last = t;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+fn sphere_inflation(quick: bool) -> Result<Vec<Check>, ShellError> {
+    let (r, t, mu) = (10.0, 0.1, 4.225e5);
+    let (p, n) = if quick { (3, 4) } else { (3, 8) };
+    let s = hemisphere_patch(r, p, n);
+    let mut shell = Shell::new(
+        vec![patch("s", s)],
+        Section::new(Material::neo_hookean(mu)?, t, 3),
+        1.0,
+        0.0,
+        &[
+            Constraint::Merge {
+                patch: "s".into(),
+                edge: "u1".into(),
+            },
+            sym("u0", 2),
+            sym("v0", 1),
+            sym("v1", 0),
+        ],
+    )?;
+    // a₁ × a₂ points inward here: internal pressure is a negative pressure along it.
+    let loads = Loads {
+        pressure: vec![-1.0],
+        ..Loads::default()
+    };
+    let analytic = |l: f64| 2.0 * t / r * mu * (1.0 / l - l.powi(-7));
+    let mut lambdas: Vec<f64> = (1..=40).map(|k| 1.0 + 0.05 * k as f64).collect();
+    lambdas.push(7f64.powf(1.0 / 6.0));
+    lambdas.sort_by(f64::total_cmp);
+    let targets: Vec<f64> = lambdas.iter().map(|l| (l - 1.0) * r).collect();
+    // Control point 0: the equator point on the x axis; its x displacement is r − R.
+    let ps = pressure_path(&mut shell, &loads, 0, 0, &targets)?;
+    let mut rows = Vec::new();
+    for want in [1.2, 1.5, 2.0, 3.0] {
+        let i = lambdas
+            .iter()
+            .position(|l| (l - want).abs() < 1e-9)
+            .expect("on the path");
+        rows.push(Check::new(
+            "sphere-inflation",
+            format!("p at λ = {want}, cubic {n}×{n} (1/8 sphere)"),
+            ps[i],
+            analytic(want),
+            0.005,
+        ));
+    }
+    let pmax = ps.iter().fold(0.0f64, |m, x| m.max(*x));
+    rows.push(Check::new(
+        "sphere-inflation",
+        "limit pressure max p along the path (λ = 7^(1/6) on it)".into(),
+        pmax,
+        analytic(7f64.powf(1.0 / 6.0)),
+        0.005,
+    ));
+    Ok(rows)
+}
+
+/// p(λ) of a long thin incompressible tube of the Fung law in plane strain (λ_z = 1): with
+/// C = diag(λ², 1, λ⁻²), I₁ − 3 = (λ − 1/λ)², S^θθ = 2ψ′(1 − λ⁻⁴), σ_θθ = λ² S^θθ; the hoop
+/// force per unit length (t/λ) σ_θθ balances p r = p λ R, so p = (2t/R) ψ′(I₁) (1 − λ⁻⁴),
+/// ψ′ = c₀/2 + c₁c₂(I₁ − 3) exp(c₂(I₁ − 3)²).
+pub fn fung_tube_pressure(c0: f64, c1: f64, c2: f64, t: f64, r: f64, l: f64) -> f64 {
+    let x = (l - 1.0 / l).powi(2);
+    let d1 = 0.5 * c0 + c1 * c2 * x * (c2 * x * x).exp();
+    2.0 * t / r * d1 * (1.0 - l.powi(-4))
+}
+
+fn fung_tube(quick: bool) -> Result<Vec<Check>, ShellError> {
+    let (c0, c1, c2, r) = (2.0e6, 2.0e5, 100.0, 1.25);
+    let (p, n) = if quick { (3, 4) } else { (3, 8) };
+    let mut rows = Vec::new();
+    // The paper's leaflet thickness up to λ = 1.2 (p ≈ 420 mmHg); a tenth of it to λ = 1.25.
+    // The shell departs from the membrane solution by O((t/R)²) through the thickness
+    // variation of the strain, which the exponential law amplifies at large stretch (0.93 % at
+    // λ = 1.25 with t = 0.0386, 0.009 % with t = 0.00386).
+    for (t, lambdas) in [
+        (0.0386, &[1.05, 1.1, 1.15, 1.2][..]),
+        (0.00386, &[1.25][..]),
+    ] {
+        let s = NurbsSurface::tensor(&arc(r, 0.5 * PI), &segment(0.5), |c, z| [c[0], c[1], z[0]])
+            .expect("valid");
+        let s = refine(s, p, n, 1);
+        let mut shell = Shell::new(
+            vec![patch("s", s)],
+            Section::new(Material::fung(c0, c1, c2)?, t, 3),
+            1.0,
+            0.0,
+            &[sym("v0", 2), sym("v1", 2), sym("u0", 1), sym("u1", 0)],
+        )?;
+        let loads = Loads {
+            pressure: vec![1.0],
+            ..Loads::default()
+        };
+        let targets: Vec<f64> = lambdas.iter().map(|l| (l - 1.0) * r).collect();
+        let ps = pressure_path(&mut shell, &loads, 0, 0, &targets)?;
+        for (l, p) in lambdas.iter().zip(ps) {
+            rows.push(Check::new(
+                "fung-tube",
+                format!("p at λ = {l}, t = {t}, R = {r}, cubic {n}×1 (quarter, plane strain)"),
+                p,
+                fung_tube_pressure(c0, c1, c2, t, r, *l),
+                0.005,
+            ));
+        }
+    }
     Ok(rows)
 }

@@ -35,3 +35,22 @@ fn pinched_hemisphere() {
 fn cantilever_under_end_shear() {
     assert_check("cantilever-shear");
 }
+
+/// Simply supported plate: first frequency within 1 %; energy conserved to 1e-6 over 1,000
+/// steps with ρ∞ = 1; large-amplitude motion bounded with ρ∞ = 0.5.
+#[test]
+fn plate_vibration() {
+    assert_check("plate-vibration");
+}
+
+/// Neo-Hookean balloon through its limit point against p = 2(t/R)μ(λ⁻¹ − λ⁻⁷), 0.5 %.
+#[test]
+fn sphere_inflation() {
+    assert_check("sphere-inflation");
+}
+
+/// Fung-material tube against its closed-form membrane solution, 0.5 %.
+#[test]
+fn fung_tube() {
+    assert_check("fung-tube");
+}
