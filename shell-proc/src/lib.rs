@@ -12,13 +12,16 @@
 //! - [`kinematics`]: membrane strain and curvature change at a point, the through-thickness
 //!   resultants, and the energy density's gradient and Hessian in the point's tangents and
 //!   second derivatives (the weak form is written out there);
-//! - [`shell`]: patches, degrees of freedom, boundary conditions, loads, assembly, Newton.
+//! - [`contact`]: penalty contact between leaflets and the coaptation area;
+//! - [`shell`]: patches, degrees of freedom, boundary conditions, loads, assembly, Newton;
+//! - [`verify`]: the verification checks (`shell-proc verify`, `valsalva verify shell-*`).
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
 use protocol::message::Configure;
 use protocol::{SolverResult, Subsolver};
 
+pub mod contact;
 pub mod kinematics;
 pub mod material;
 pub mod shell;

@@ -16,7 +16,7 @@
 //! edge (a pole) into one point; `clamped` fixes the first two rows; `pinned`/`fixed` the first
 //! row (optionally only some components, e.g. a rigid diaphragm).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
@@ -29,6 +29,7 @@ use protocol::message::GenAlpha;
 use rayon::prelude::*;
 
 use crate::ShellError;
+use crate::contact::{ContactParams, Pair, find_pairs, pair_response};
 use crate::kinematics::{Reference, Section, V3, cross, energy_derivatives};
 
 /// One patch of the shell with its named edges.
@@ -55,7 +56,9 @@ pub enum Constraint {
         /// Components fixed (0, 1, 2).
         components: Vec<usize>,
     },
-    /// The first two rows of control points are fixed: no displacement, no rotation.
+    /// The first two rows of control points are fixed: no displacement, no rotation. (For
+    /// `Fixed` and `Clamped` the edge `*` means every control point of the patch: a rigid,
+    /// fixed patch.)
     Clamped {
         /// Patch name.
         patch: String,
@@ -253,6 +256,15 @@ pub struct Shell {
     lu: Option<SparseLu>,
     local_k: Vec<Vec<f64>>,
     local_f: Vec<Vec<f64>>,
+    contact: Option<ContactParams>,
+    /// Element of each quadrature point.
+    qp_elem: Vec<usize>,
+    /// Reference position of each quadrature point.
+    qp_ref: Vec<V3>,
+    /// Element pairs the pattern couples (contact).
+    coupled: BTreeSet<(usize, usize)>,
+    /// The active contact pairs of the last residual evaluation.
+    pairs: Vec<Pair>,
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -353,9 +365,26 @@ impl Shell {
                 | Constraint::Merge { patch, edge } => (patch, edge),
             };
             let pi = patch_of(pname)?;
-            let faces = edge_faces(&patches[pi], ename)
-                .map_err(|d| ShellError::param(&format!("{field}.edge"), d))?;
+            let whole = ename == "*";
+            if whole && !matches!(c, Constraint::Fixed { .. } | Constraint::Clamped { .. }) {
+                return Err(ShellError::param(
+                    &format!("{field}.edge"),
+                    "`*` (every control point) is only for fixed or clamped".into(),
+                ));
+            }
+            let faces = if whole {
+                Vec::new()
+            } else {
+                edge_faces(&patches[pi], ename)
+                    .map_err(|d| ShellError::param(&format!("{field}.edge"), d))?
+            };
+            let all: Vec<usize> = (0..patches[pi].surface.points().len())
+                .map(|i| i + offsets[pi])
+                .collect();
             let rows = |depth: usize| -> Vec<Vec<usize>> {
+                if whole {
+                    return vec![all.clone(); depth];
+                }
                 faces
                     .iter()
                     .flat_map(|f| edge_rows(&patches[pi].surface, *f, depth))
@@ -500,7 +529,24 @@ impl Shell {
             el.map = scatter_map(&pattern, &el.dofs);
         }
         let k = SparseMatrix::zeros(pattern.clone());
+        let mut qp_elem = vec![0; qps.len()];
+        let mut qp_ref = vec![[0.0; 3]; qps.len()];
+        for (e, el) in elements.iter().enumerate() {
+            for q in el.qps.clone() {
+                qp_elem[q] = e;
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    for c in 0..3 {
+                        qp_ref[q][c] += qps[q].basis[0][a] * x0[n][c];
+                    }
+                }
+            }
+        }
         let mut shell = Self {
+            contact: None,
+            qp_elem,
+            qp_ref,
+            coupled: BTreeSet::new(),
+            pairs: Vec::new(),
             patches,
             offsets,
             num_nodes,
@@ -525,6 +571,186 @@ impl Shell {
         };
         shell.assemble_mass();
         Ok(shell)
+    }
+
+    /// Switches leaflet–leaflet contact on (or off with `None`).
+    ///
+    /// # Errors
+    /// A radius or stiffness that is not positive, a negative exclusion distance.
+    pub fn set_contact(&mut self, contact: Option<ContactParams>) -> Result<(), ShellError> {
+        if let Some(c) = &contact {
+            for (name, v, ok) in [
+                ("contact.radius", c.radius, c.radius > 0.0),
+                ("contact.stiffness", c.stiffness, c.stiffness > 0.0),
+                ("contact.exclude", c.exclude, c.exclude >= 0.0),
+            ] {
+                if !(ok && v.is_finite()) {
+                    return Err(ShellError::param(
+                        name,
+                        format!("must be positive, got {v}"),
+                    ));
+                }
+            }
+        }
+        self.contact = contact;
+        Ok(())
+    }
+
+    /// The active contact pairs of the last residual evaluation.
+    pub fn contact_pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// Coaptation area per patch: the area weights of its quadrature points in contact at the
+    /// last residual evaluation (cm²).
+    pub fn contact_area(&self) -> Vec<f64> {
+        let mut on = vec![false; self.qps.len()];
+        for p in &self.pairs {
+            on[p.a] = true;
+            on[p.b] = true;
+        }
+        let mut area = vec![0.0; self.patches.len()];
+        for (q, &c) in on.iter().enumerate() {
+            if c {
+                let qp = &self.qps[q];
+                area[self.elements[self.qp_elem[q]].patch] += qp.w * qp.reference.area;
+            }
+        }
+        area
+    }
+
+    /// Current positions of the quadrature points.
+    pub fn quadrature_positions(&self, u: &[f64]) -> Vec<V3> {
+        let mut x = self.qp_ref.clone();
+        for el in &self.elements {
+            for q in el.qps.clone() {
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    let r = self.qps[q].basis[0][a];
+                    for c in 0..3 {
+                        x[q][c] += r * u[3 * n + c];
+                    }
+                }
+            }
+        }
+        x
+    }
+
+    /// Rebuilds the pattern (elements and the coupled element pairs), the scatter maps, the
+    /// mass matrix, and forgets the factorization.
+    fn rebuild_pattern(&mut self) {
+        let pair_lists: Vec<Vec<usize>> = self
+            .coupled
+            .iter()
+            .map(|&(a, b)| {
+                [
+                    self.elements[a].dofs.as_slice(),
+                    self.elements[b].dofs.as_slice(),
+                ]
+                .concat()
+            })
+            .collect();
+        let pattern = pattern_from_lists(
+            self.num_dofs,
+            1,
+            self.elements
+                .iter()
+                .map(|e| e.dofs.as_slice())
+                .chain(pair_lists.iter().map(Vec::as_slice)),
+        );
+        for el in &mut self.elements {
+            el.map = scatter_map(&pattern, &el.dofs);
+        }
+        self.k = SparseMatrix::zeros(pattern.clone());
+        self.mass = SparseMatrix::zeros(pattern.clone());
+        self.pattern = pattern;
+        self.lu = None;
+        self.assemble_mass();
+    }
+
+    /// Contact: finds the pairs, grows the pattern if needed, adds Ψ's gradient (and Hessian)
+    /// into `r` (and `self.k`). Returns Ψ.
+    fn add_contact(&mut self, u: &[f64], tangent: bool, r: &mut [f64]) -> f64 {
+        let Some(cp) = self.contact else {
+            self.pairs.clear();
+            return 0.0;
+        };
+        let x = self.quadrature_positions(u);
+        let qp_patch: Vec<usize> = self
+            .qp_elem
+            .iter()
+            .map(|&e| self.elements[e].patch)
+            .collect();
+        self.pairs = find_pairs(&x, &qp_patch, &self.qp_ref, &cp);
+        if tangent {
+            let before = self.coupled.len();
+            for p in &self.pairs {
+                let (ea, eb) = (self.qp_elem[p.a], self.qp_elem[p.b]);
+                self.coupled.insert((ea.min(eb), ea.max(eb)));
+            }
+            if self.coupled.len() != before {
+                // The caller assembled into the old pattern: redo its values in the new one.
+                let old = std::mem::replace(&mut self.k, SparseMatrix::zeros(self.pattern.clone()));
+                self.rebuild_pattern();
+                let (op, ov) = (old.pattern().clone(), old.values().to_vec());
+                let (cp_old, ri_old) = (op.col_ptr(), op.row_idx());
+                let (cp_new, ri_new) = (
+                    self.pattern.col_ptr().to_vec(),
+                    self.pattern.row_idx().to_vec(),
+                );
+                let vals = self.k.values_mut();
+                for j in 0..self.num_dofs {
+                    let rows = &ri_new[cp_new[j]..cp_new[j + 1]];
+                    for k in cp_old[j]..cp_old[j + 1] {
+                        let pos = rows
+                            .binary_search(&ri_old[k])
+                            .expect("the pattern only grows");
+                        vals[cp_new[j] + pos] += ov[k];
+                    }
+                }
+            }
+        }
+        let mut psi = 0.0;
+        for p in &self.pairs.clone() {
+            let (qa, qb) = (&self.qps[p.a], &self.qps[p.b]);
+            let ww = qa.w * qa.reference.area * qb.w * qb.reference.area;
+            let (e, f, h) = pair_response(&x[p.a], &x[p.b], ww, &cp);
+            psi += e;
+            let (ea, eb) = (
+                &self.elements[self.qp_elem[p.a]],
+                &self.elements[self.qp_elem[p.b]],
+            );
+            // ∂Ψ/∂x_A = −f, ∂Ψ/∂x_B = +f.
+            for (el, q, sign) in [(ea, qa, -1.0), (eb, qb, 1.0)] {
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    for c in 0..3 {
+                        r[self.dof_of[3 * n + c]] += sign * q.basis[0][a] * f[c];
+                    }
+                }
+            }
+            if tangent {
+                let dofs: Vec<usize> = [ea.dofs.as_slice(), eb.dofs.as_slice()].concat();
+                let w: Vec<f64> = qa.basis[0]
+                    .iter()
+                    .copied()
+                    .chain(qb.basis[0].iter().map(|v| -v))
+                    .collect();
+                let nb = w.len();
+                let n = 3 * nb;
+                let mut ke = vec![0.0; n * n];
+                for a in 0..nb {
+                    for b in 0..nb {
+                        let s = w[a] * w[b];
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                ke[(3 * a + i) * n + 3 * b + j] = s * h[i][j];
+                            }
+                        }
+                    }
+                }
+                self.k.add_dense(&dofs, &ke);
+            }
+        }
+        psi
     }
 
     /// The patches.
@@ -689,6 +915,7 @@ impl Shell {
                 }
             }
         }
+        energy += self.add_contact(u, tangent, r);
         // Point and edge loads (dead).
         for pl in &loads.points {
             let s = &self.patches[pl.patch].surface;
@@ -1317,6 +1544,7 @@ fn scatter_map(pattern: &SymbolicSparseColMat<usize>, dofs: &[usize]) -> Vec<usi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::contact::ContactParams;
     use crate::material::Material;
     use crate::verify::{arc, refine};
 
@@ -1421,6 +1649,73 @@ mod tests {
             (shell.strain_energy(&up).unwrap() - shell.strain_energy(&um).unwrap()) / (2.0 * h);
         let rd: f64 = r.iter().zip(&dir).map(|(a, b)| a * b).sum();
         assert!((fd - rd).abs() <= 1e-6 * rd.abs(), "{rd} vs {fd}");
+    }
+
+    /// With contact active between two curved patches: K δ against central differences of
+    /// the residual (the pattern grows to the contact pairs on the first tangent).
+    #[test]
+    fn contact_tangent_matches_finite_differences() {
+        let a = curved_shell(Material::neo_hookean(4e5).unwrap(), 3);
+        let mut p2 = a.patches()[0].clone();
+        p2.name = "q".into();
+        let pts: Vec<V3> = p2
+            .surface
+            .points()
+            .iter()
+            .map(|p| [p[0] * 1.004, p[1] * 1.004, p[2] + 0.01])
+            .collect();
+        let (ku, kv) = p2.surface.knot_vectors();
+        p2.surface =
+            NurbsSurface::new(ku.clone(), kv.clone(), pts, p2.surface.weights().to_vec()).unwrap();
+        let mut shell = Shell::new(
+            vec![a.patches()[0].clone(), p2],
+            Section::new(Material::neo_hookean(4e5).unwrap(), 0.05, 3),
+            1.0,
+            0.0,
+            &[],
+        )
+        .unwrap();
+        shell
+            .set_contact(Some(ContactParams {
+                radius: 0.05,
+                stiffness: 1e9,
+                exclude: 0.0,
+            }))
+            .unwrap();
+        let nn = shell.num_nodes();
+        let u: Vec<f64> = (0..3 * nn)
+            .map(|i| 0.002 * ((0.37 * i as f64).sin()))
+            .collect();
+        let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
+        let loads = Loads::default();
+        let k = shell.tangent(&u, &loads).unwrap().clone();
+        assert!(
+            shell.contact_pairs().len() > 10,
+            "{} pairs",
+            shell.contact_pairs().len()
+        );
+        let h = 1e-7;
+        let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
+        let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
+        let rp = shell.residual(&up, &loads).unwrap();
+        let np = shell.contact_pairs().len();
+        let rm = shell.residual(&um, &loads).unwrap();
+        assert_eq!(
+            np,
+            shell.contact_pairs().len(),
+            "the active set changed under the perturbation"
+        );
+        let mut kd = vec![0.0; 3 * nn];
+        k.mul_vec(&dir, &mut kd);
+        let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        for i in 0..3 * nn {
+            let fd = (rp[i] - rm[i]) / (2.0 * h);
+            assert!(
+                (fd - kd[i]).abs() <= 1e-5 * scale,
+                "row {i}: K δ {} vs FD {fd}",
+                kd[i]
+            );
+        }
     }
 
     #[test]

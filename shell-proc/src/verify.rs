@@ -11,6 +11,7 @@
 //! | `cantilever-shear` | Sze et al. 2004 tip displacements at P/P_max = 0.2, 0.6, 1 within 1 % |
 //! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere, displacement control through the limit point): p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3, and p_max |
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
+//! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
 //! Geometry: quarter/eighth models with the symmetry constraints of [`crate::shell`] on exact
@@ -27,6 +28,7 @@ use iga::surface::NurbsSurface;
 pub use protocol::verify::Check;
 
 use crate::ShellError;
+use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
 use crate::shell::{
@@ -55,6 +57,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "plate-vibration" => plate_vibration(quick),
         "sphere-inflation" => sphere_inflation(quick),
         "fung-tube" => fung_tube(quick),
+        "contact-plates" => contact_plates(quick),
         _ => Err(ShellError::param(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -608,4 +611,106 @@ fn fung_tube(quick: bool) -> Result<Vec<Check>, ShellError> {
         }
     }
     Ok(rows)
+}
+
+fn plate(lo: [f64; 2], side: f64, z: f64, n: usize) -> NurbsSurface<3> {
+    let s = NurbsSurface::tensor(&segment(side), &segment(side), |x, y| {
+        [lo[0] + x[0], lo[1] + y[0], z]
+    })
+    .expect("valid");
+    refine(s, 3, n, n)
+}
+
+fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
+    // A fixed plate [−0.5, 1.5]² at z = 0 and a flexible one [0, 1]² starting at
+    // z = 0.8 r_c, in-plane fixed at its edges, pressed down by p; aligned meshes (h equal).
+    let n = if quick { 8 } else { 16 };
+    let rc = 0.005;
+    let pr = 1000.0;
+    let bottom = plate([-0.5, -0.5], 2.0, 0.0, 2 * n);
+    let top = plate([0.0, 0.0], 1.0, 0.8 * rc, n);
+    let pin = |patch: &str, edge: &str, components: &[usize]| Constraint::Fixed {
+        patch: patch.into(),
+        edge: edge.into(),
+        components: components.to_vec(),
+    };
+    let mut constraints = vec![pin("bottom", "*", &[0, 1, 2])];
+    for e in ["u0", "u1", "v0", "v1"] {
+        constraints.push(pin("top", e, &[0, 1]));
+    }
+    let mut shell = Shell::new(
+        vec![
+            Patch {
+                name: "bottom".into(),
+                surface: bottom,
+                edges: BTreeMap::new(),
+            },
+            Patch {
+                name: "top".into(),
+                surface: top,
+                edges: BTreeMap::new(),
+            },
+        ],
+        Section::new(Material::st_venant_kirchhoff(1e6, 0.3)?, 0.01, 1),
+        1.0,
+        0.0,
+        &constraints,
+    )?;
+    // Smallest reference area weight of the bottom plate: the corner Gauss points.
+    let h = 1.0 / n as f64;
+    let g = iga::quadrature::GaussLegendre::new(4);
+    let wmin = g
+        .weights
+        .iter()
+        .fold(f64::INFINITY, |m, w| m.min(*w))
+        .powi(2)
+        * h
+        * h
+        / 4.0;
+    // Penetration r_c − d = p / (k_c w_B) ≤ 0.6 r_c.
+    let stiffness = pr / (0.6 * rc * wmin);
+    shell.set_contact(Some(ContactParams {
+        radius: rc,
+        stiffness,
+        exclude: 0.0,
+    }))?;
+    let loads = Loads {
+        pressure: vec![0.0, -pr],
+        ..Loads::default()
+    };
+    let mut u = vec![0.0; 3 * shell.num_nodes()];
+    shell.solve_static(&mut u, &loads, &NewtonParams::default())?;
+    shell.residual(&u, &loads)?;
+    let ca = shell.contact_area();
+    let dmin = shell
+        .contact_pairs()
+        .iter()
+        .fold(f64::INFINITY, |m, p| m.min(p.d));
+    Ok(vec![
+        Check::new(
+            "contact-plates",
+            format!("CA of the top plate, cubic {n}×{n}, r_c = {rc}"),
+            ca[1],
+            1.0,
+            0.02,
+        ),
+        Check::new(
+            "contact-plates",
+            format!("CA of the bottom plate, cubic {0}×{0}", 2 * n),
+            ca[0],
+            1.0,
+            0.02,
+        ),
+        Check::new(
+            "contact-plates",
+            format!(
+                "no crossing: min pair distance / r_c = {:.3} > 0 ({} pairs)",
+                dmin / rc,
+                shell.contact_pairs().len()
+            ),
+            f64::from(u8::from(dmin <= 0.0)),
+            0.0,
+            0.0,
+        ),
+    ])
 }

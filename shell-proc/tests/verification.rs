@@ -54,3 +54,10 @@ fn sphere_inflation() {
 fn fung_tube() {
     assert_check("fung-tube");
 }
+
+/// A plate pressed onto a fixed larger one: CA of each equals the overlap area within 2 %,
+/// the surfaces never cross.
+#[test]
+fn contact_plates() {
+    assert_check("contact-plates");
+}
