@@ -12,6 +12,7 @@
 //! | `dal-masses` | the multiplier tends to the constraint force and the velocity mismatch shrinks as Δt is halved |
 //! | `elastic-tube-1d` | IQN-ILS needs at most 8.6 coupling iterations per window (preCICE 3.4.1); plain Dirichlet–Neumann diverges |
 //! | `artery-*` | the artery's standalone checks (`artery-proc verify`: Lamé, finite inflation, sliding ends, prestress, breathing mode) |
+//! | `shell-*` | the shell's standalone checks (`shell-proc verify`: Scordelis–Lo, pinched cylinder, hemisphere, Sze cantilever, plate vibration, balloon, Fung tube, contact) |
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -120,6 +121,14 @@ pub const CHECKS: &[&str] = &[
     "artery-sliding",
     "artery-prestress",
     "artery-breathing",
+    "shell-scordelis-lo",
+    "shell-pinched-cylinder",
+    "shell-hemisphere",
+    "shell-cantilever-shear",
+    "shell-plate-vibration",
+    "shell-sphere-inflation",
+    "shell-fung-tube",
+    "shell-contact-plates",
 ];
 
 /// Runs one check.
@@ -134,6 +143,7 @@ pub fn check(name: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         "dal-masses" => dal(quick, s),
         "elastic-tube-1d" => tube(quick, s),
         n if n.starts_with("artery-") => physics("artery", &n["artery-".len()..], quick, s),
+        n if n.starts_with("shell-") => physics("shell", &n["shell-".len()..], quick, s),
         _ => Err(format!(
             "unknown check `{name}`; the checks are {}",
             CHECKS.join(", ")
@@ -163,7 +173,7 @@ fn physics(role: &str, check: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, 
         .output()
         .map_err(|e| format!("{}: {e}", program.display()))?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let rows: Vec<serde_json::Value> = serde_json::from_str(text.trim()).map_err(|e| {
+    let rows: Vec<protocol::verify::Check> = serde_json::from_str(text.trim()).map_err(|e| {
         format!(
             "{} verify {check}: no result ({e}); stderr: {}",
             program.display(),
@@ -177,17 +187,16 @@ fn physics(role: &str, check: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, 
             String::from_utf8_lossy(&out.stderr).trim()
         ));
     }
-    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
     Ok(rows
-        .iter()
+        .into_iter()
         .map(|r| Row {
-            case: format!("{role}-{}", r["case"].as_str().unwrap_or(check)),
-            quantity: r["quantity"].as_str().unwrap_or("").to_string(),
-            computed: f(r, "computed"),
-            reference: f(r, "reference"),
-            rel_error: f(r, "error"),
-            tolerance: f(r, "tolerance"),
-            pass: r["pass"].as_bool().unwrap_or(false),
+            case: format!("{role}-{}", r.case),
+            quantity: r.quantity,
+            computed: r.computed,
+            reference: r.reference,
+            rel_error: r.error,
+            tolerance: r.tolerance,
+            pass: r.pass,
         })
         .collect())
 }

@@ -14,6 +14,7 @@
 //!   second derivatives (the weak form is written out there);
 //! - [`contact`]: penalty contact between leaflets and the coaptation area;
 //! - [`shell`]: patches, degrees of freedom, boundary conditions, loads, assembly, Newton;
+//! - [`participant`]: the case parameters, the fields, the results (kind `solver`);
 //! - [`verify`]: the verification checks (`shell-proc verify`, `valsalva verify shell-*`).
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
@@ -24,6 +25,7 @@ use protocol::{SolverResult, Subsolver};
 pub mod contact;
 pub mod kinematics;
 pub mod material;
+pub mod participant;
 pub mod shell;
 pub mod verify;
 
@@ -87,16 +89,10 @@ impl ShellError {
 /// Builds the subsolver that `cfg.kind` names.
 ///
 /// # Errors
-/// An unknown kind, bad parameters, or kind `solver` while the participant is not there yet.
+/// An unknown kind or bad parameters.
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
     match cfg.kind.as_str() {
-        "solver" => Err(format!(
-            "participant `{}`: the shell participant (coupled Kirchhoff–Love leaflets) is not implemented yet (issue #4); \
-             choose a stub kind: {}",
-            cfg.participant,
-            stubs::KINDS.iter().map(|k| k.0).collect::<Vec<_>>().join(", ")
-        )
-        .into()),
+        "solver" => Ok(Box::new(participant::ShellParticipant::new(cfg)?)),
         _ => stubs::build(cfg),
     }
 }

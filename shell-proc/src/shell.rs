@@ -619,6 +619,47 @@ impl Shell {
         area
     }
 
+    /// A node-space field (3 per control point) at the quadrature points.
+    pub fn quadrature_values(&self, f: &[f64]) -> Vec<V3> {
+        let mut x = vec![[0.0; 3]; self.qps.len()];
+        for el in &self.elements {
+            for q in el.qps.clone() {
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    let r = self.qps[q].basis[0][a];
+                    for c in 0..3 {
+                        x[q][c] += r * f[3 * n + c];
+                    }
+                }
+            }
+        }
+        x
+    }
+
+    /// Current unit normals a₁ × a₂/|a₁ × a₂| and area weights |a₁ × a₂| dξ¹dξ² at the
+    /// quadrature points.
+    pub fn quadrature_normals(&self, u: &[f64]) -> (Vec<V3>, Vec<f64>) {
+        let mut normals = vec![[0.0; 3]; self.qps.len()];
+        let mut weights = vec![0.0; self.qps.len()];
+        for el in &self.elements {
+            for q in el.qps.clone() {
+                let (mut a1, mut a2) = ([0.0; 3], [0.0; 3]);
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    let (ru, rv) = (self.qps[q].basis[1][a], self.qps[q].basis[2][a]);
+                    for c in 0..3 {
+                        let x = self.x0[n][c] + u[3 * n + c];
+                        a1[c] += ru * x;
+                        a2[c] += rv * x;
+                    }
+                }
+                let at = cross(&a1, &a2);
+                let len = (at[0] * at[0] + at[1] * at[1] + at[2] * at[2]).sqrt();
+                normals[q] = at.map(|x| x / len);
+                weights[q] = len * self.qps[q].w;
+            }
+        }
+        (normals, weights)
+    }
+
     /// Current positions of the quadrature points.
     pub fn quadrature_positions(&self, u: &[f64]) -> Vec<V3> {
         let mut x = self.qp_ref.clone();

@@ -65,3 +65,22 @@ fn artery_checks_run_through_the_artery_program() {
         assert!(r.rel_error < r.tolerance, "{r:?}");
     }
 }
+
+/// `valsalva verify shell-*` reaches the shell's checks through `shell-proc verify --json`.
+#[test]
+fn shell_checks_run_through_the_shell_program() {
+    let rows = coupler::verify::check(
+        "shell-scordelis-lo",
+        true,
+        &verify_setup("shell-scordelis-lo"),
+    )
+    .unwrap();
+    assert_eq!(rows.len(), 2, "two meshes in the quick version");
+    for r in &rows {
+        assert!(r.case == "shell-scordelis-lo" && r.pass, "{r:?}");
+        assert!(
+            (r.reference - 0.3006).abs() < 1e-12 && r.rel_error < 0.01,
+            "{r:?}"
+        );
+    }
+}

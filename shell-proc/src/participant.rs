@@ -1,0 +1,687 @@
+//! The leaflets behind the [`Subsolver`] trait (kind `solver`).
+//!
+//! ```toml
+//! [[participant]]
+//! name = "valve"
+//! role = "shell"
+//! reads = ["pressure"]                 # and/or "qp_force"
+//! writes = ["qp_position"]             # and/or "qp_velocity", "qp_normal", "qp_weight"
+//! [participant.params]
+//! material = "fung"                    # fung | neo-hookean | st-venant-kirchhoff
+//! c0 = 2.0e6                           # dyn/cm² (fung)
+//! c1 = 2.0e5                           # dyn/cm² (fung)
+//! c2 = 100.0                           # (fung)
+//! # shear_modulus = 4.225e5            # (neo-hookean)
+//! # youngs_modulus = 1e6               # (st-venant-kirchhoff)
+//! # poisson_ratio = 0.3                # (st-venant-kirchhoff)
+//! thickness = 0.0386                   # cm
+//! thickness_points = 3                 # Gauss points through the thickness
+//! density = 1.0                        # g/cm³
+//! damping = 0.0                        # mass-proportional, 1/s
+//! output_every = 10                    # steps between XDMF outputs (0: none)
+//! geometry = "leaflets.json"           # surfaces of a geometry file (iga::io) …
+//! # surfaces = ["leaflet-1"]           # … all of them by default
+//! refine = { degree = 3, parts = [4, 4] }   # optional, every patch
+//! [[participant.params.patch]]         # … and/or inline patches (the file's surface fields)
+//! name = "plate"
+//! degrees = [2, 2]
+//! knots = [[0, 0, 0, 1, 1, 1], [0, 0, 0, 1, 1, 1]]
+//! points = [[0, 0, 0], …]              # u fastest; optional weights = […]
+//! edges = { clamped = ["u0"] }         # named edge sets
+//! [[participant.params.constraint]]
+//! kind = "clamped"                     # clamped | fixed | symmetry | merge
+//! patch = "plate"
+//! edge = "clamped"                     # a named edge, u0 … v1, or * (every control point)
+//! # components = [0, 1, 2]             # (fixed)
+//! # axis = 0                           # (symmetry: the plane's normal)
+//! [participant.params.contact]         # optional leaflet–leaflet contact
+//! radius = 0.01                        # cm
+//! stiffness = 1e12                     # dyn/cm⁵
+//! exclude = 0.05                       # cm: pairs closer in the reference never touch
+//! [[participant.params.monitor]]       # points whose displacement is reported every step
+//! name = "tip"
+//! patch = "plate"
+//! uv = [1.0, 0.5]
+//! ```
+//! Inputs: `pressure` (one value, dyn/cm², a follower pressure along a₁ × a₂ of every patch)
+//! and `qp_force` (3 per quadrature point, dyn: the immersed fluid's force). Outputs at n+αf,
+//! per quadrature point in [`Shell::quadrature_points`] order: `qp_position`, `qp_velocity`,
+//! `qp_normal` (3 each), `qp_weight` (current area weight |a₁ × a₂| dξ, cm²). Quantities per
+//! step: `ca` (coaptation area, cm², all patches), `ca_<patch>`, `<monitor>_u{x,y,z}`,
+//! `newton_iterations`. Results: `shell.h5`/`shell.xdmf` (displacement, velocity on the
+//! tessellated midsurfaces).
+
+use std::path::{Path, PathBuf};
+
+use iga::io::{GeometryFile, SurfaceSpec};
+use iga::output::{Tessellation, XdmfWriter};
+use protocol::message::{Configure, FieldDecl, Quantity, StepInfo};
+use protocol::{Inputs, Outputs, SolverResult, Subsolver};
+use serde::Deserialize;
+
+use crate::ShellError;
+use crate::contact::ContactParams;
+use crate::kinematics::Section;
+use crate::material::Material;
+use crate::shell::{Constraint, Loads, NewtonParams, Patch, Shell, State, predict};
+
+/// The participant's parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    /// `fung`, `neo-hookean` or `st-venant-kirchhoff`.
+    pub material: String,
+    /// Fung c₀, dyn/cm².
+    pub c0: Option<f64>,
+    /// Fung c₁, dyn/cm².
+    pub c1: Option<f64>,
+    /// Fung c₂.
+    pub c2: Option<f64>,
+    /// Neo-Hookean μ, dyn/cm².
+    pub shear_modulus: Option<f64>,
+    /// St. Venant–Kirchhoff E, dyn/cm².
+    pub youngs_modulus: Option<f64>,
+    /// St. Venant–Kirchhoff ν.
+    pub poisson_ratio: Option<f64>,
+    /// Thickness, cm.
+    pub thickness: f64,
+    /// Gauss points through the thickness.
+    #[serde(default = "three")]
+    pub thickness_points: usize,
+    /// ρ, g/cm³.
+    #[serde(default = "one")]
+    pub density: f64,
+    /// Mass-proportional damping, 1/s.
+    #[serde(default)]
+    pub damping: f64,
+    /// Steps between outputs.
+    #[serde(default = "ten")]
+    pub output_every: u64,
+    /// Geometry file.
+    pub geometry: Option<PathBuf>,
+    /// Its surfaces to use (default all).
+    pub surfaces: Option<Vec<String>>,
+    /// Refinement of every patch.
+    pub refine: Option<Refine>,
+    /// Inline patches.
+    #[serde(default)]
+    pub patch: Vec<InlinePatch>,
+    /// Constraints.
+    #[serde(default)]
+    pub constraint: Vec<ConstraintSpec>,
+    /// Contact.
+    pub contact: Option<ContactSpec>,
+    /// Monitored points.
+    #[serde(default)]
+    pub monitor: Vec<Monitor>,
+    /// Newton iterations allowed per solve.
+    #[serde(default = "thirty")]
+    pub max_newton_iterations: usize,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn three() -> usize {
+    3
+}
+fn ten() -> u64 {
+    10
+}
+fn thirty() -> usize {
+    30
+}
+
+/// Refinement of every patch: degree elevation, then each knot span split in parts.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Refine {
+    /// Degree (default: unchanged).
+    pub degree: Option<usize>,
+    /// Parts per span in u and v.
+    #[serde(default = "ones")]
+    pub parts: [usize; 2],
+}
+
+fn ones() -> [usize; 2] {
+    [1, 1]
+}
+
+/// A patch written in the case.
+#[derive(Clone, Debug, Deserialize)]
+pub struct InlinePatch {
+    /// Its name.
+    pub name: String,
+    /// The surface.
+    #[serde(flatten)]
+    pub surface: SurfaceSpec,
+}
+
+/// One constraint of the case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintSpec {
+    /// clamped | fixed | symmetry | merge.
+    pub kind: String,
+    /// Patch name.
+    pub patch: String,
+    /// Edge.
+    pub edge: String,
+    /// Components (fixed).
+    pub components: Option<Vec<usize>>,
+    /// Axis (symmetry).
+    pub axis: Option<usize>,
+}
+
+/// Contact parameters.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// r_c, cm.
+    pub radius: f64,
+    /// k_c, dyn/cm⁵.
+    pub stiffness: f64,
+    /// Exclusion distance in the reference, cm.
+    #[serde(default)]
+    pub exclude: f64,
+}
+
+/// A monitored point.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Monitor {
+    /// Name (quantities `<name>_ux`, …).
+    pub name: String,
+    /// Patch name.
+    pub patch: String,
+    /// Parametric position.
+    pub uv: [f64; 2],
+}
+
+fn need(v: Option<f64>, field: &str, material: &str) -> Result<f64, ShellError> {
+    v.ok_or_else(|| ShellError::param(field, format!("needed for material `{material}`")))
+}
+
+impl Params {
+    fn material(&self) -> Result<Material, ShellError> {
+        let m = self.material.as_str();
+        match m {
+            "fung" => Material::fung(
+                need(self.c0, "c0", m)?,
+                need(self.c1, "c1", m)?,
+                need(self.c2, "c2", m)?,
+            ),
+            "neo-hookean" => Material::neo_hookean(need(self.shear_modulus, "shear_modulus", m)?),
+            "st-venant-kirchhoff" => Material::st_venant_kirchhoff(
+                need(self.youngs_modulus, "youngs_modulus", m)?,
+                need(self.poisson_ratio, "poisson_ratio", m)?,
+            ),
+            other => Err(ShellError::param(
+                "material",
+                format!("`{other}`: expected fung, neo-hookean or st-venant-kirchhoff"),
+            )),
+        }
+    }
+}
+
+/// A monitored point resolved: name, patch index, (u, v).
+pub type MonitorPoint = (String, usize, [f64; 2]);
+
+/// Builds the shell of `params` (files relative to `case_dir`); returns it with the monitored
+/// points resolved to (patch index, uv).
+///
+/// # Errors
+/// Bad parameters or geometry, naming the field.
+pub fn build_shell(
+    params: &Params,
+    case_dir: &Path,
+) -> Result<(Shell, Vec<MonitorPoint>), ShellError> {
+    let material = params.material()?;
+    if params.thickness_points == 0 {
+        return Err(ShellError::param("thickness_points", "must be ≥ 1".into()));
+    }
+    let mut specs: Vec<(String, SurfaceSpec, String)> = Vec::new();
+    if let Some(file) = &params.geometry {
+        let path = case_dir.join(file);
+        let g =
+            GeometryFile::read(&path).map_err(|e| ShellError::param("geometry", e.to_string()))?;
+        let names: Vec<String> = match &params.surfaces {
+            Some(list) => list.clone(),
+            None => g.surfaces.keys().cloned().collect(),
+        };
+        for n in names {
+            let s = g.surfaces.get(&n).ok_or_else(|| {
+                ShellError::param(
+                    "surfaces",
+                    format!(
+                        "{} has no surface `{n}` (it has: {})",
+                        path.display(),
+                        g.surfaces.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                )
+            })?;
+            specs.push((
+                n.clone(),
+                s.clone(),
+                format!("{}: surfaces.{n}", path.display()),
+            ));
+        }
+    } else if params.surfaces.is_some() {
+        return Err(ShellError::param("surfaces", "needs `geometry`".into()));
+    }
+    for (i, p) in params.patch.iter().enumerate() {
+        specs.push((p.name.clone(), p.surface.clone(), format!("patch[{i}]")));
+    }
+    if specs.is_empty() {
+        return Err(ShellError::param(
+            "patch",
+            "no patches: give `geometry` or `[[patch]]`".into(),
+        ));
+    }
+    let mut patches = Vec::new();
+    for (name, spec, what) in specs {
+        if patches.iter().any(|p: &Patch| p.name == name) {
+            return Err(ShellError::param(
+                &what,
+                format!("a second patch named `{name}`"),
+            ));
+        }
+        let (mut s, edges) = spec
+            .build(&what)
+            .map_err(|e| ShellError::param(&what, e.to_string()))?;
+        if let Some(r) = params.refine {
+            if r.parts.contains(&0) {
+                return Err(ShellError::param(
+                    "refine.parts",
+                    "every count must be ≥ 1".into(),
+                ));
+            }
+            for d in 0..2 {
+                let have = if d == 0 {
+                    s.knot_vectors().0.degree()
+                } else {
+                    s.knot_vectors().1.degree()
+                };
+                let want = r.degree.unwrap_or(have);
+                if want < have {
+                    return Err(ShellError::param(
+                        "refine.degree",
+                        format!("{want} is below the degree {have} of patch `{name}`"),
+                    ));
+                }
+                for _ in have..want {
+                    s = s.elevate_degree(d);
+                }
+            }
+            s = s.subdivide(0, r.parts[0]).subdivide(1, r.parts[1]);
+        }
+        patches.push(Patch {
+            name,
+            surface: s,
+            edges,
+        });
+    }
+    let constraints = params
+        .constraint
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let field = format!("constraint[{k}]");
+            let (patch, edge) = (c.patch.clone(), c.edge.clone());
+            Ok(match c.kind.as_str() {
+                "clamped" => Constraint::Clamped { patch, edge },
+                "merge" => Constraint::Merge { patch, edge },
+                "fixed" => Constraint::Fixed {
+                    patch,
+                    edge,
+                    components: c.components.clone().unwrap_or_else(|| vec![0, 1, 2]),
+                },
+                "symmetry" => Constraint::Symmetry {
+                    patch,
+                    edge,
+                    axis: c.axis.ok_or_else(|| {
+                        ShellError::param(
+                            &format!("{field}.axis"),
+                            "needed for kind `symmetry`".into(),
+                        )
+                    })?,
+                },
+                other => {
+                    return Err(ShellError::param(
+                        &format!("{field}.kind"),
+                        format!("`{other}`: expected clamped, fixed, symmetry or merge"),
+                    ));
+                }
+            })
+        })
+        .collect::<Result<Vec<_>, ShellError>>()?;
+    let section = Section::new(material, params.thickness, params.thickness_points);
+    let mut shell = Shell::new(
+        patches,
+        section,
+        params.density,
+        params.damping,
+        &constraints,
+    )?;
+    if let Some(c) = params.contact {
+        shell.set_contact(Some(ContactParams {
+            radius: c.radius,
+            stiffness: c.stiffness,
+            exclude: c.exclude,
+        }))?;
+    }
+    let mut monitors = Vec::new();
+    for (k, m) in params.monitor.iter().enumerate() {
+        let pi = shell
+            .patches()
+            .iter()
+            .position(|p| p.name == m.patch)
+            .ok_or_else(|| {
+                ShellError::param(
+                    &format!("monitor[{k}].patch"),
+                    format!("no patch `{}`", m.patch),
+                )
+            })?;
+        let s = &shell.patches()[pi].surface;
+        let (ku, kv) = s.knot_vectors();
+        let (du, dv) = (ku.domain(), kv.domain());
+        if !(du.0..=du.1).contains(&m.uv[0]) || !(dv.0..=dv.1).contains(&m.uv[1]) {
+            return Err(ShellError::param(
+                &format!("monitor[{k}].uv"),
+                format!(
+                    "{:?} lies outside the patch's parameter domain {du:?} × {dv:?}",
+                    m.uv
+                ),
+            ));
+        }
+        monitors.push((m.name.clone(), pi, m.uv));
+    }
+    Ok((shell, monitors))
+}
+
+/// The shell participant.
+pub struct ShellParticipant {
+    params: Params,
+    shell: Option<Shell>,
+    monitors: Vec<MonitorPoint>,
+    state: State,
+    next: State,
+    out_dir: PathBuf,
+    writer: Option<(Tessellation, XdmfWriter)>,
+    last_iterations: usize,
+}
+
+impl ShellParticipant {
+    /// From the participant's configuration.
+    ///
+    /// # Errors
+    /// Parameters that do not parse.
+    pub fn new(cfg: &Configure) -> SolverResult<Self> {
+        let params: Params = toml::from_str(&cfg.params_toml)
+            .map_err(|e| format!("shell parameters: {}", e.message()))?;
+        Ok(Self {
+            params,
+            shell: None,
+            monitors: Vec::new(),
+            state: State::zeros(0),
+            next: State::zeros(0),
+            out_dir: PathBuf::from(&cfg.out_dir),
+            writer: None,
+            last_iterations: 0,
+        })
+    }
+
+    fn setup(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        let (shell, monitors) = build_shell(&self.params, Path::new(&cfg.case_dir))?;
+        let nq = shell.num_quadrature_points();
+        let mut decl = Vec::new();
+        for name in &cfg.inputs {
+            let len = match name.as_str() {
+                "pressure" => 1,
+                "qp_force" => 3 * nq,
+                other => {
+                    return Err(format!(
+                        "shell: input `{other}` is not one it reads (pressure, qp_force)"
+                    )
+                    .into());
+                }
+            };
+            decl.push(FieldDecl {
+                name: name.clone(),
+                len: Some(len),
+            });
+        }
+        for name in &cfg.outputs {
+            let len = match name.as_str() {
+                "qp_position" | "qp_velocity" | "qp_normal" => 3 * nq,
+                "qp_weight" => nq,
+                other => {
+                    return Err(format!(
+                        "shell: output `{other}` is not one it writes (qp_position, qp_velocity, qp_normal, qp_weight)"
+                    )
+                    .into());
+                }
+            };
+            decl.push(FieldDecl {
+                name: name.clone(),
+                len: Some(len),
+            });
+        }
+        self.state = State::zeros(3 * shell.num_nodes());
+        self.next = self.state.clone();
+        self.shell = Some(shell);
+        self.monitors = monitors;
+        Ok(decl)
+    }
+
+    fn shell(&self) -> &Shell {
+        self.shell.as_ref().expect("initialized")
+    }
+
+    /// Writes the outputs for the displacement/velocity at n+αf.
+    fn write_outputs(
+        &self,
+        u: &[f64],
+        v: &[f64],
+        outputs: &mut Outputs<'_, '_>,
+    ) -> SolverResult<()> {
+        let shell = self.shell();
+        let x = shell.quadrature_positions(u);
+        let vq = shell.quadrature_values(v);
+        let (normals, weights) = shell.quadrature_normals(u);
+        for k in 0..outputs.len() {
+            let name = outputs.name(k).to_string();
+            let out = outputs.at(k);
+            match name.as_str() {
+                "qp_position" => {
+                    out.copy_from_slice(&x.iter().flatten().copied().collect::<Vec<_>>())
+                }
+                "qp_velocity" => {
+                    out.copy_from_slice(&vq.iter().flatten().copied().collect::<Vec<_>>())
+                }
+                "qp_normal" => {
+                    out.copy_from_slice(&normals.iter().flatten().copied().collect::<Vec<_>>())
+                }
+                "qp_weight" => out.copy_from_slice(&weights),
+                other => return Err(format!("shell: unknown output `{other}`").into()),
+            }
+        }
+        Ok(())
+    }
+
+    fn write_results(&mut self, t: f64) -> Result<(), ShellError> {
+        let shell = self.shell.as_ref().expect("initialized");
+        if self.writer.is_none() {
+            let surfaces: Vec<_> = shell.patches().iter().map(|p| p.surface.clone()).collect();
+            let numbering: Vec<Vec<usize>> = shell
+                .patches()
+                .iter()
+                .zip(shell.offsets())
+                .map(|(p, o)| (0..p.surface.points().len()).map(|i| i + o).collect())
+                .collect();
+            let tess = Tessellation::surface(&surfaces, &numbering, 4);
+            let flat: Vec<f64> = shell.reference_points().iter().flatten().copied().collect();
+            let mut geom = Vec::new();
+            tess.sample(&flat, 3, &mut geom);
+            let w = XdmfWriter::create(&self.out_dir, "shell", &tess, &geom)?;
+            self.writer = Some((tess, w));
+        }
+        let moved: Vec<f64> = shell
+            .reference_points()
+            .iter()
+            .flatten()
+            .zip(&self.state.u)
+            .map(|(x, d)| x + d)
+            .collect();
+        let (tess, w) = self.writer.as_mut().expect("created");
+        let (mut geom, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        tess.sample(&moved, 3, &mut geom);
+        tess.sample(&self.state.u, 3, &mut d);
+        tess.sample(&self.state.v, 3, &mut v);
+        w.write_step(
+            t,
+            Some(&geom),
+            &[("displacement", 3, &d), ("velocity", 3, &v)],
+        )?;
+        Ok(())
+    }
+}
+
+impl Subsolver for ShellParticipant {
+    fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        let decl = self.setup(cfg)?;
+        if self.params.output_every > 0 {
+            std::fs::create_dir_all(&self.out_dir)?;
+            self.write_results(0.0)?;
+        }
+        Ok(decl)
+    }
+
+    fn check(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
+        self.setup(cfg)
+    }
+
+    fn initial_outputs(&mut self, outputs: &mut Outputs<'_, '_>) -> SolverResult<()> {
+        let (u, v) = (self.state.u.clone(), self.state.v.clone());
+        self.write_outputs(&u, &v, outputs)
+    }
+
+    fn predict(&mut self, step: &StepInfo) -> SolverResult<()> {
+        self.next = predict(&self.state, step.dt, step.alpha);
+        Ok(())
+    }
+
+    fn solve(
+        &mut self,
+        step: &StepInfo,
+        iteration: u32,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_, '_>,
+    ) -> SolverResult<()> {
+        for k in 0..inputs.len() {
+            if inputs.at(k).iter().any(|x| !x.is_finite()) {
+                return Err(format!(
+                    "shell: input {k} holds a non-finite value at step {}",
+                    step.step
+                )
+                .into());
+            }
+        }
+        let np = self.shell().patches().len();
+        let mut loads = Loads::default();
+        if let Ok(p) = inputs.get("pressure") {
+            loads.pressure = vec![p[0]; np];
+        }
+        if let Ok(f) = inputs.get("qp_force") {
+            loads.qp_forces = Some(f.to_vec());
+        }
+        let params = NewtonParams {
+            max_iterations: self.params.max_newton_iterations,
+            ..NewtonParams::default()
+        };
+        // Every coupling iteration restarts from the prediction: outputs depend on inputs only.
+        let prev = self.state.clone();
+        let mut next = predict(&prev, step.dt, step.alpha);
+        let shell = self.shell.as_mut().expect("initialized");
+        let info = shell
+            .step(&prev, &mut next, step.dt, step.alpha, &loads, &params)
+            .map_err(|e| {
+                format!(
+                    "shell at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
+                    step.step, step.t
+                )
+            })?;
+        self.last_iterations = info.residuals.len().saturating_sub(1);
+        let af = step.alpha.alpha_f;
+        let u: Vec<f64> = (0..prev.u.len())
+            .map(|i| prev.u[i] + af * (next.u[i] - prev.u[i]))
+            .collect();
+        let v: Vec<f64> = (0..prev.v.len())
+            .map(|i| prev.v[i] + af * (next.v[i] - prev.v[i]))
+            .collect();
+        self.next = next;
+        self.write_outputs(&u, &v, outputs)
+    }
+
+    fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.state = self.next.clone();
+        if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)
+        {
+            self.write_results(step.t_end())?;
+        }
+        let shell = self.shell.as_mut().expect("initialized");
+        // Contact pairs at the accepted state.
+        shell.residual(&self.state.u, &Loads::default())?;
+        let ca = shell.contact_area();
+        let mut q = vec![
+            Quantity {
+                name: "ca".into(),
+                value: ca.iter().sum(),
+            },
+            Quantity {
+                name: "newton_iterations".into(),
+                value: self.last_iterations as f64,
+            },
+        ];
+        if ca.len() > 1 {
+            for (p, a) in shell.patches().iter().zip(&ca) {
+                q.push(Quantity {
+                    name: format!("ca_{}", p.name),
+                    value: *a,
+                });
+            }
+        }
+        for (name, pi, uv) in &self.monitors {
+            let (_, d) = shell.point(*pi, *uv, &self.state.u);
+            for (c, x) in ["x", "y", "z"].iter().zip(d) {
+                q.push(Quantity {
+                    name: format!("{name}_u{c}"),
+                    value: x,
+                });
+            }
+        }
+        Ok(q)
+    }
+
+    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+        Ok(bincode::serde::encode_to_vec(
+            &self.state,
+            bincode::config::standard(),
+        )?)
+    }
+
+    fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
+        let (st, _): (State, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
+        if st.u.len() != self.state.u.len() {
+            return Err(format!(
+                "shell checkpoint of {} values; this shell has {}",
+                st.u.len(),
+                self.state.u.len()
+            )
+            .into());
+        }
+        self.state = st;
+        Ok(())
+    }
+}
