@@ -1,16 +1,17 @@
 //! Frictionless penalty contact between patches (Kamensky et al. 2015 §5.2): pairs of
 //! quadrature points A, B of different patches closer than the contact radius r_c in the
-//! current configuration repel with the potential
+//! current configuration repel with the smooth potential
 //! ```text
-//! Ψ = Σ_pairs ½ k_c (r_c − d)² w_A w_B,   d = |x_A − x_B| < r_c,
+//! Ψ = Σ_pairs (k_c/3) (r_c − d)³ w_A w_B,   d = |x_A − x_B| < r_c,
 //! ```
-//! (w the reference area weights), so f_A = k_c (r_c − d) e w_A w_B with e = (x_A − x_B)/d,
-//! and ∂²Ψ/∂x_A² = k_c w_A w_B [e⊗e − ((r_c − d)/d)(I − e⊗e)] = −∂²Ψ/∂x_A∂x_B. Pairs closer
-//! than `exclude` in the reference configuration never interact (points near a shared
-//! attachment edge). The pairs are searched anew at every residual evaluation with a uniform
-//! grid of cell r_c. The coaptation area CA of a patch is the sum of the area weights of its
-//! quadrature points in at least one active pair (paper §3.2: "summing over the quadrature
-//! points where contact occurs").
+//! (w the reference area weights), so the force f_A = k_c (r_c − d)² e w_A w_B (e = (x_A −
+//! x_B)/d) and its derivative vanish as a pair enters (Newton does not chatter on the active
+//! set), and ∂²Ψ/∂x_A² = k_c w_A w_B [2(r_c − d) e⊗e − ((r_c − d)²/d)(I − e⊗e)] =
+//! −∂²Ψ/∂x_A∂x_B. Pairs closer than `exclude` in the reference configuration never interact
+//! (points near a shared commissure). The pairs are searched anew at every residual
+//! evaluation with a uniform grid of cell r_c. The coaptation area CA of a patch is the sum of
+//! the area weights of its quadrature points in at least one active pair (paper §3.2:
+//! "summing over the quadrature points where contact occurs").
 
 use std::collections::HashMap;
 
@@ -21,7 +22,7 @@ use crate::kinematics::V3;
 pub struct ContactParams {
     /// Contact radius r_c, cm.
     pub radius: f64,
-    /// Penalty k_c, dyn/cm⁵ (force per unit area per unit area per unit penetration).
+    /// Penalty k_c, dyn/cm⁶ (force per unit area per unit area per squared penetration).
     pub stiffness: f64,
     /// Reference distance below which pairs are excluded, cm.
     pub exclude: f64,
@@ -91,12 +92,12 @@ pub fn pair_response(xa: &V3, xb: &V3, ww: f64, p: &ContactParams) -> (f64, V3, 
     let e = r.map(|x| x / d);
     let g = p.radius - d;
     let k = p.stiffness * ww;
-    let psi = 0.5 * k * g * g;
-    let f = e.map(|x| k * g * x);
+    let psi = k * g * g * g / 3.0;
+    let f = e.map(|x| k * g * g * x);
     let h = std::array::from_fn(|i| {
         std::array::from_fn(|j| {
             let eij = e[i] * e[j];
-            k * (eij - g / d * (f64::from(u8::from(i == j)) - eij))
+            k * (2.0 * g * eij - g * g / d * (f64::from(u8::from(i == j)) - eij))
         })
     });
     (psi, f, h)

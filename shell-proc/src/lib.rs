@@ -27,6 +27,7 @@ pub mod kinematics;
 pub mod material;
 pub mod participant;
 pub mod shell;
+pub mod valve;
 pub mod verify;
 
 /// Errors of the shell solver; each names what failed and where.

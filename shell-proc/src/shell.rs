@@ -16,7 +16,7 @@
 //! edge (a pole) into one point; `clamped` fixes the first two rows; `pinned`/`fixed` the first
 //! row (optionally only some components, e.g. a rigid diaphragm).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
@@ -265,6 +265,8 @@ pub struct Shell {
     coupled: BTreeSet<(usize, usize)>,
     /// The active contact pairs of the last residual evaluation.
     pairs: Vec<Pair>,
+    /// Scatter maps of the element pairs in contact (for the current pattern).
+    contact_maps: HashMap<(usize, usize), Vec<usize>>,
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -547,6 +549,7 @@ impl Shell {
             qp_ref,
             coupled: BTreeSet::new(),
             pairs: Vec::new(),
+            contact_maps: HashMap::new(),
             patches,
             offsets,
             num_nodes,
@@ -704,6 +707,7 @@ impl Shell {
         self.k = SparseMatrix::zeros(pattern.clone());
         self.mass = SparseMatrix::zeros(pattern.clone());
         self.pattern = pattern;
+        self.contact_maps.clear();
         self.lu = None;
         self.assemble_mass();
     }
@@ -751,6 +755,7 @@ impl Shell {
             }
         }
         let mut psi = 0.0;
+        let mut blocks: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
         for p in &self.pairs.clone() {
             let (qa, qb) = (&self.qps[p.a], &self.qps[p.b]);
             let ww = qa.w * qa.reference.area * qb.w * qb.reference.area;
@@ -769,7 +774,8 @@ impl Shell {
                 }
             }
             if tangent {
-                let dofs: Vec<usize> = [ea.dofs.as_slice(), eb.dofs.as_slice()].concat();
+                // Summed per element pair, scattered once per pair of elements below.
+                let key = (self.qp_elem[p.a], self.qp_elem[p.b]);
                 let w: Vec<f64> = qa.basis[0]
                     .iter()
                     .copied()
@@ -777,18 +783,31 @@ impl Shell {
                     .collect();
                 let nb = w.len();
                 let n = 3 * nb;
-                let mut ke = vec![0.0; n * n];
+                let ke = blocks.entry(key).or_insert_with(|| vec![0.0; n * n]);
                 for a in 0..nb {
                     for b in 0..nb {
                         let s = w[a] * w[b];
                         for i in 0..3 {
                             for j in 0..3 {
-                                ke[(3 * a + i) * n + 3 * b + j] = s * h[i][j];
+                                ke[(3 * a + i) * n + 3 * b + j] += s * h[i][j];
                             }
                         }
                     }
                 }
-                self.k.add_dense(&dofs, &ke);
+            }
+        }
+        for ((ea, eb), ke) in blocks {
+            let map = self.contact_maps.entry((ea, eb)).or_insert_with(|| {
+                let dofs: Vec<usize> = [
+                    self.elements[ea].dofs.as_slice(),
+                    self.elements[eb].dofs.as_slice(),
+                ]
+                .concat();
+                scatter_map(&self.pattern, &dofs)
+            });
+            let vals = self.k.values_mut();
+            for (k, &pos) in map.iter().enumerate() {
+                vals[pos] += ke[k];
             }
         }
         psi
@@ -1237,53 +1256,96 @@ impl Shell {
         let mut r0 = None;
         for it in 0..=params.max_iterations {
             let t0 = std::time::Instant::now();
-            // u at the level where forces act.
-            let (u_eval, inertia) = match time {
-                Time::Static => (u.to_vec(), None),
-                Time::Dynamic { prev, dt, alpha } => {
-                    let ua: Vec<f64> = (0..u.len())
-                        .map(|i| prev.u[i] + alpha.alpha_f * (u[i] - prev.u[i]))
-                        .collect();
-                    let (a, v) = newmark(prev, u, dt, alpha);
-                    let am: Vec<f64> = (0..u.len())
-                        .map(|i| prev.a[i] + alpha.alpha_m * (a[i] - prev.a[i]))
-                        .collect();
-                    let vf: Vec<f64> = (0..u.len())
-                        .map(|i| prev.v[i] + alpha.alpha_f * (v[i] - prev.v[i]))
-                        .collect();
-                    (ua, Some((am, vf, dt, alpha)))
-                }
-            };
+            // A correction that turns an element inside out or overflows the residual is halved
+            // (up to 10 times).
             let tangent = it < params.max_iterations;
-            self.assemble(&u_eval, loads, tangent, &mut r)?;
-            if let Some((am, vf, dt, alpha)) = &inertia {
-                let mut m = vec![0.0; n];
-                // M (a + c v): every tied node carries the same value, so compress suffices.
-                let acc: Vec<f64> = (0..am.len())
-                    .map(|i| am[i] + self.damping * vf[i])
-                    .collect();
-                self.mass.mul_vec(&self.compress(&acc), &mut m);
-                for (ri, mi) in r.iter_mut().zip(&m) {
-                    *ri += mi;
-                }
-                if tangent {
-                    let (b, g) = (alpha.beta, alpha.gamma);
-                    let cm =
-                        alpha.alpha_m / (b * dt * dt) + self.damping * alpha.alpha_f * g / (b * dt);
-                    let kf = alpha.alpha_f;
-                    let mv = self.mass.values().to_vec();
-                    for (kv, m) in self.k.values_mut().iter_mut().zip(mv) {
-                        *kv = kf * *kv + cm * m;
+            let mut halvings = 0;
+            let inertia = loop {
+                // u at the level where forces act.
+                let (u_eval, inertia) = match time {
+                    Time::Static => (u.to_vec(), None),
+                    Time::Dynamic { prev, dt, alpha } => {
+                        let ua: Vec<f64> = (0..u.len())
+                            .map(|i| prev.u[i] + alpha.alpha_f * (u[i] - prev.u[i]))
+                            .collect();
+                        let (a, v) = newmark(prev, u, dt, alpha);
+                        let am: Vec<f64> = (0..u.len())
+                            .map(|i| prev.a[i] + alpha.alpha_m * (a[i] - prev.a[i]))
+                            .collect();
+                        let vf: Vec<f64> = (0..u.len())
+                            .map(|i| prev.v[i] + alpha.alpha_f * (v[i] - prev.v[i]))
+                            .collect();
+                        (ua, Some((am, vf, dt, alpha)))
+                    }
+                };
+                let outcome = match self.assemble(&u_eval, loads, tangent, &mut r) {
+                    // A residual that overflowed (the Fung exponential) counts as a bad step.
+                    Ok(_) if r.iter().any(|x| !x.is_finite()) => Err(ShellError::Degenerate {
+                        detail: "the residual overflowed".into(),
+                    }),
+                    other => other,
+                };
+                let norm = match outcome {
+                    Ok(_) => {
+                        if let Some((am, vf, dt, alpha)) = &inertia {
+                            let mut m = vec![0.0; n];
+                            // M (a + c v): tied nodes carry the same value, so compress suffices.
+                            let acc: Vec<f64> = (0..am.len())
+                                .map(|i| am[i] + self.damping * vf[i])
+                                .collect();
+                            self.mass.mul_vec(&self.compress(&acc), &mut m);
+                            for (ri, mi) in r.iter_mut().zip(&m) {
+                                *ri += mi;
+                            }
+                            if tangent {
+                                let (b, g) = (alpha.beta, alpha.gamma);
+                                let cm = alpha.alpha_m / (b * dt * dt)
+                                    + self.damping * alpha.alpha_f * g / (b * dt);
+                                let kf = alpha.alpha_f;
+                                let mv = self.mass.values().to_vec();
+                                for (kv, m) in self.k.values_mut().iter_mut().zip(mv) {
+                                    *kv = kf * *kv + cm * m;
+                                }
+                            }
+                        }
+                        let norm = r
+                            .iter()
+                            .zip(&is_fixed)
+                            .filter(|(_, f)| !**f)
+                            .map(|(x, _)| x * x)
+                            .sum::<f64>()
+                            .sqrt();
+                        // A correction that makes the residual explode is halved too.
+                        let prev = info.residuals.last().copied().unwrap_or(f64::INFINITY);
+                        if it > 0
+                            && it < params.max_iterations
+                            && halvings < 10
+                            && norm > 1e3 * prev.max(1e-300)
+                        {
+                            None
+                        } else {
+                            Some(norm)
+                        }
+                    }
+                    Err(ShellError::Element { .. } | ShellError::Degenerate { .. })
+                        if it > 0 && halvings < 10 =>
+                    {
+                        None
+                    }
+                    Err(e) => return Err(e),
+                };
+                match norm {
+                    Some(norm) => break (inertia, norm),
+                    None => {
+                        for (ui, di) in u.iter_mut().zip(du_node.iter_mut()) {
+                            *di *= 0.5;
+                            *ui -= *di;
+                        }
+                        halvings += 1;
                     }
                 }
-            }
-            let norm = r
-                .iter()
-                .zip(&is_fixed)
-                .filter(|(_, f)| !**f)
-                .map(|(x, _)| x * x)
-                .sum::<f64>()
-                .sqrt();
+            };
+            let (_, norm) = inertia;
             info.residuals.push(norm);
             info.seconds.0 += t0.elapsed().as_secs_f64();
             if !norm.is_finite() {
@@ -1360,6 +1422,19 @@ fn geometric_q(b: &SurfaceBasis, x0: &[V3], offset: usize, u: Option<&[f64]>) ->
     q
 }
 
+/// Rows of B and T per quadrature point: q (15) and the pressure's R (3).
+const ROWS: usize = 18;
+
+/// −[a]×.
+fn skew_neg(a: &V3) -> [[f64; 3]; 3] {
+    [[0.0, a[2], -a[1]], [-a[2], 0.0, a[0]], [a[1], -a[0], 0.0]]
+}
+
+/// [a]×.
+fn skew_pos(a: &V3) -> [[f64; 3]; 3] {
+    [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]]
+}
+
 /// The element residual (internal minus external) and tangent.
 #[allow(clippy::too_many_arguments)]
 fn element(
@@ -1371,7 +1446,7 @@ fn element(
     pressure: f64,
     area_force: V3,
     qp_forces: Option<&[f64]>,
-    mut ke: Option<&mut [f64]>,
+    ke: Option<&mut [f64]>,
     fe: &mut [f64],
 ) -> Result<f64, ShellError> {
     let nb = el.nodes.len();
@@ -1383,7 +1458,14 @@ fn element(
         .collect();
     let mut h = [0.0; 225];
     let mut energy = 0.0;
-    let mut ha = vec![0.0; 45];
+    let (mut bmat, mut tmat) = if ke.is_some() {
+        (
+            vec![0.0; ROWS * qps.len() * n],
+            vec![0.0; ROWS * qps.len() * n],
+        )
+    } else {
+        (Vec::new(), Vec::new())
+    };
     for (iq, q) in qps.iter().enumerate() {
         let mut qv = [[0.0; 3]; 5];
         for a in 0..nb {
@@ -1419,58 +1501,61 @@ fn element(
                 fe[3 * a + c] -= ra * (area_force[c] * da + fq[c] + pressure * at[c] * q.w);
             }
         }
-        if let Some(ke) = ke.as_deref_mut() {
+        if ke.is_some() {
+            // Per quadrature point 18 rows of B (the map from element dofs to q, then R for the
+            // pressure) and of T = da H B (then the pressure's p w (−[a₂]× R,u + [a₁]× R,v)),
+            // column-major with 18·nq rows: K = Bᵀ T as one GEMM after the loop.
+            let rows = ROWS * qps.len();
+            let row0 = ROWS * iq;
+            let s1 = skew_neg(&qv[1]);
+            let s2 = skew_pos(&qv[0]);
+            let pw = -pressure * q.w;
             for a in 0..nb {
-                // ha[i][(s, j)] = Σ_r N_r(a) H[3r+i][3s+j].
-                ha.iter_mut().for_each(|v| *v = 0.0);
-                for r in 0..5 {
-                    let nr = q.basis[r + 1][a];
-                    if nr == 0.0 {
-                        continue;
+                let ns = [
+                    q.basis[1][a],
+                    q.basis[2][a],
+                    q.basis[3][a],
+                    q.basis[4][a],
+                    q.basis[5][a],
+                ];
+                let (ru, rv) = (q.basis[1][a], q.basis[2][a]);
+                for j in 0..3 {
+                    let col = (3 * a + j) * rows + row0;
+                    for (r, nr) in ns.iter().enumerate() {
+                        bmat[col + 3 * r + j] = *nr;
+                    }
+                    bmat[col + 15 + j] = q.basis[0][a];
+                    // T[(r,i), (a,j)] = da Σ_s H[(r,i),(s,j)] N_s(a).
+                    for x in 0..15 {
+                        let hrow = &h[15 * x..15 * x + 15];
+                        let mut acc = 0.0;
+                        for (sidx, nsv) in ns.iter().enumerate() {
+                            acc += hrow[3 * sidx + j] * nsv;
+                        }
+                        tmat[col + x] = da * acc;
                     }
                     for i in 0..3 {
-                        let row = &h[15 * (3 * r + i)..15 * (3 * r + i) + 15];
-                        for (x, y) in ha[15 * i..15 * i + 15].iter_mut().zip(row) {
-                            *x += nr * y;
-                        }
+                        tmat[col + 15 + i] = pw * (s1[i][j] * ru + s2[i][j] * rv);
                     }
                 }
-                for b in 0..nb {
-                    let nbs = [
-                        q.basis[1][b],
-                        q.basis[2][b],
-                        q.basis[3][b],
-                        q.basis[4][b],
-                        q.basis[5][b],
-                    ];
-                    for i in 0..3 {
-                        let hrow = &ha[15 * i..15 * i + 15];
-                        for j in 0..3 {
-                            let mut s = 0.0;
-                            for (sidx, ns) in nbs.iter().enumerate() {
-                                s += hrow[3 * sidx + j] * ns;
-                            }
-                            ke[(3 * a + i) * n + 3 * b + j] += da * s;
-                        }
-                    }
-                }
-                if pressure != 0.0 {
-                    // −p w R_a (−[a₂]× R_b,u + [a₁]× R_b,v).
-                    let ra = q.basis[0][a] * pressure * q.w;
-                    for b in 0..nb {
-                        let (bu, bv) = (q.basis[1][b], q.basis[2][b]);
-                        // d(ã) = δa₁ × a₂ + a₁ × δa₂ with δa₁ = R_b,u e_j, δa₂ = R_b,v e_j.
-                        for j in 0..3 {
-                            let mut e = [0.0; 3];
-                            e[j] = 1.0;
-                            let t1 = cross(&e, &qv[1]);
-                            let t2 = cross(&qv[0], &e);
-                            for i in 0..3 {
-                                ke[(3 * a + i) * n + 3 * b + j] -= ra * (bu * t1[i] + bv * t2[i]);
-                            }
-                        }
-                    }
-                }
+            }
+        }
+    }
+    if let Some(ke) = ke {
+        // K = Bᵀ T, column-major; ke is row-major.
+        let rows = ROWS * qps.len();
+        let mut kint = vec![0.0; n * n];
+        faer::linalg::matmul::matmul(
+            faer::MatMut::from_column_major_slice_mut(&mut kint, n, n),
+            faer::Accum::Replace,
+            faer::MatRef::from_column_major_slice(&bmat, rows, n).transpose(),
+            faer::MatRef::from_column_major_slice(&tmat, rows, n),
+            1.0,
+            faer::Par::Seq,
+        );
+        for r in 0..n {
+            for c in 0..n {
+                ke[r * n + c] += kint[c * n + r];
             }
         }
     }

@@ -12,6 +12,7 @@
 //! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere, displacement control through the limit point): p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3, and p_max |
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
+//! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts, the three CAs agree within 3 %, and CA converges over three uniform refinements (successive differences shrink) |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
 //! Geometry: quarter/eighth models with the symmetry constraints of [`crate::shell`] on exact
@@ -58,6 +59,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "sphere-inflation" => sphere_inflation(quick),
         "fung-tube" => fung_tube(quick),
         "contact-plates" => contact_plates(quick),
+        "valve-closure" => valve_closure_check(quick),
         _ => Err(ShellError::param(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -667,8 +669,8 @@ fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
         * h
         * h
         / 4.0;
-    // Penetration r_c − d = p / (k_c w_B) ≤ 0.6 r_c.
-    let stiffness = pr / (0.6 * rc * wmin);
+    // Penetration r_c − d = √(p / (k_c w_B)) ≤ 0.6 r_c.
+    let stiffness = pr / ((0.6 * rc).powi(2) * wmin);
     shell.set_contact(Some(ContactParams {
         radius: rc,
         stiffness,
@@ -713,4 +715,216 @@ fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
             0.0,
         ),
     ])
+}
+
+/// Result of a valve closure run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Closure {
+    /// Coaptation area at the end, cm² (all leaflets).
+    pub ca: f64,
+    /// CA per leaflet.
+    pub ca_leaflets: Vec<f64>,
+    /// Largest displacement, cm.
+    pub max_displacement: f64,
+    /// Steps, and Newton iterations per step on average.
+    pub steps: usize,
+    /// Mean Newton iterations per step.
+    pub newton_per_step: f64,
+    /// Seconds.
+    pub seconds: f64,
+    /// Kinetic energy at the end / its maximum (steadiness).
+    pub kinetic_ratio: f64,
+    /// Steps that had to be retried with substeps.
+    pub retried: usize,
+}
+
+/// Closes the analytic valve ([`crate::valve`]) under `mmhg` on the aortic side: the pressure
+/// ramps over `ramp` s, then holds; damped generalized-α steps of `dt` until `t_end`. Paper
+/// materials (Fung c₀ 2e6, c₁ 2e5, c₂ 100, t 0.0386 cm, ρ 1).
+///
+/// # Errors
+/// Solver failures.
+#[allow(clippy::too_many_arguments)]
+pub fn valve_closure(
+    nu: usize,
+    nv: usize,
+    mmhg: f64,
+    ramp: f64,
+    t_end: f64,
+    dt: f64,
+    damping: f64,
+    contact: ContactParams,
+) -> Result<Closure, ShellError> {
+    let t0 = std::time::Instant::now();
+    let g = crate::valve::ValveGeometry::default();
+    let mut shell = Shell::new(
+        g.leaflets(nu, nv),
+        Section::new(Material::fung(2.0e6, 2.0e5, 100.0)?, 0.0386, 3),
+        1.0,
+        damping,
+        &g.constraints(),
+    )?;
+    shell.set_contact(Some(contact))?;
+    // The aortic side is the one facing +z at the belly: push away from it.
+    let zero = vec![0.0; 3 * shell.num_nodes()];
+    let (normals, _) = shell.quadrature_normals(&zero);
+    let mut sign = vec![0.0; 3];
+    for (q, (patch, _, _)) in shell.quadrature_points().enumerate() {
+        sign[patch] += normals[q][2];
+    }
+    let p = mmhg * 1333.22;
+    let alpha = GenAlpha::from_rho_inf(0.5);
+    let mut state = State::zeros(3 * shell.num_nodes());
+    let steps = (t_end / dt).round() as usize;
+    let mut newton = 0usize;
+    let mut kmax: f64 = 0.0;
+    let mut kin = 0.0;
+    let pressure = |t: f64| -> Loads {
+        let f = (t / ramp).min(1.0);
+        Loads {
+            pressure: sign.iter().map(|s: &f64| -s.signum() * p * f).collect(),
+            ..Loads::default()
+        }
+    };
+    let mut substeps = 0usize;
+    for n in 0..steps {
+        // A step whose Newton fails is retried as 2, 4, … 64 substeps.
+        let mut parts = 1usize;
+        loop {
+            let h = dt / parts as f64;
+            let mut st = state.clone();
+            let mut failed = None;
+            for k in 0..parts {
+                let t = (n as f64 + (k as f64 + alpha.alpha_f) / parts as f64) * dt;
+                let mut next = predict(&st, h, alpha);
+                match shell.step(
+                    &st,
+                    &mut next,
+                    h,
+                    alpha,
+                    &pressure(t),
+                    &NewtonParams::default(),
+                ) {
+                    Ok(info) => {
+                        newton += info.residuals.len() - 1;
+                        st = next;
+                    }
+                    Err(e) => {
+                        failed = Some(e);
+                        break;
+                    }
+                }
+            }
+            match failed {
+                None => {
+                    state = st;
+                    break;
+                }
+                Some(e) if parts >= 64 => {
+                    return Err(ShellError::param(
+                        "valve-closure",
+                        format!(
+                            "step {n} (t = {:.3e} s) failed with 64 substeps: {e}",
+                            n as f64 * dt
+                        ),
+                    ));
+                }
+                Some(_) => {
+                    parts *= 2;
+                    substeps += 1;
+                }
+            }
+        }
+        if std::env::var_os("VALSALVA_TRACE").is_some() {
+            let m = state
+                .u
+                .chunks(3)
+                .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+                .fold(0.0, f64::max);
+            eprintln!(
+                "step {n}: {parts} parts, max |u| {m:.4}, pairs {}",
+                shell.contact_pairs().len()
+            );
+        }
+        kin = shell.kinetic_energy(&state.v);
+        kmax = kmax.max(kin);
+    }
+    shell.residual(&state.u, &Loads::default())?;
+    let ca_leaflets = shell.contact_area();
+    let max_displacement = state
+        .u
+        .chunks(3)
+        .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+        .fold(0.0, f64::max);
+    Ok(Closure {
+        ca: ca_leaflets.iter().sum(),
+        ca_leaflets,
+        max_displacement,
+        steps,
+        newton_per_step: newton as f64 / steps as f64,
+        seconds: t0.elapsed().as_secs_f64(),
+        kinetic_ratio: kin / kmax.max(1e-300),
+        retried: substeps,
+    })
+}
+
+/// The contact of the valve tests: r_c = 0.05 cm, k_c = 1e11 dyn/cm⁶, pairs closer than 0.1 cm
+/// in the reference (at the commissures) excluded.
+pub const VALVE_CONTACT: ContactParams = ContactParams {
+    radius: 0.05,
+    stiffness: 1e11,
+    exclude: 0.1,
+};
+
+fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
+    let meshes: &[(usize, usize)] = if quick {
+        &[(6, 8)]
+    } else {
+        &[(6, 8), (12, 16), (24, 32)]
+    };
+    let mut rows = Vec::new();
+    let mut cas = Vec::new();
+    for &(nu, nv) in meshes {
+        let c = valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT)?;
+        let mean = c.ca / 3.0;
+        let spread = c
+            .ca_leaflets
+            .iter()
+            .map(|a| (a - mean).abs())
+            .fold(0.0, f64::max)
+            / mean;
+        let min = c.ca_leaflets.iter().fold(f64::INFINITY, |m, a| m.min(*a));
+        rows.push(Check::new(
+            "valve-closure",
+            format!(
+                "{nu}×{nv} per leaflet: CA = {:.4} cm² (leaflets {:.4}, {:.4}, {:.4}); spread of the leaflet CAs / mean ({} steps, {:.2} Newton/step, {:.1} s)",
+                c.ca, c.ca_leaflets[0], c.ca_leaflets[1], c.ca_leaflets[2], c.steps, c.newton_per_step, c.seconds
+            ),
+            spread,
+            0.0,
+            0.03,
+        ));
+        rows.push(Check::new(
+            "valve-closure",
+            format!("{nu}×{nv}: every leaflet coapts (smallest leaflet CA {min:.4} cm² > 0)"),
+            f64::from(u8::from(min <= 0.0)),
+            0.0,
+            0.0,
+        ));
+        cas.push(c.ca);
+    }
+    if cas.len() == 3 {
+        let ratio = (cas[2] - cas[1]).abs() / (cas[1] - cas[0]).abs();
+        rows.push(Check::new(
+            "valve-closure",
+            format!(
+                "CA convergence {:.4} → {:.4} → {:.4} cm²: |ΔCA| ratio of the two refinements",
+                cas[0], cas[1], cas[2]
+            ),
+            ratio,
+            0.0,
+            0.75,
+        ));
+    }
+    Ok(rows)
 }
