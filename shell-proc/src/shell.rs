@@ -106,9 +106,27 @@ pub struct EdgeLoad {
     pub force: V3,
 }
 
+/// A moment per unit reference length on edges of a patch about a fixed axis e: the work
+/// conjugate of the rotation θ about e of the surface tangent a across the edge, with
+/// ∂θ/∂a = (e × a)/(a·a) and ∂²θ/∂a² = [e]×/(a·a) − 2 (e × a)⊗a/(a·a)² (a ⊥ e: plane
+/// bending; the load stays a pure moment however far the edge turns).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EdgeMoment {
+    /// Patch index.
+    pub patch: usize,
+    /// The edges.
+    pub edges: Vec<Face>,
+    /// The axis e (unit).
+    pub axis: V3,
+    /// Moment per unit reference length, dyn·cm/cm.
+    pub moment: f64,
+}
+
 /// Loads of one solve.
 #[derive(Clone, Debug, Default)]
 pub struct Loads {
+    /// Edge moments.
+    pub moments: Vec<EdgeMoment>,
     /// Follower pressure along the current normal a₁ × a₂ (dyn/cm²), per patch (empty: none).
     pub pressure: Vec<f64>,
     /// Dead force per unit reference area (dyn/cm², e.g. a self-weight).
@@ -267,6 +285,18 @@ pub struct Shell {
     pairs: Vec<Pair>,
     /// Scatter maps of the element pairs in contact (for the current pattern).
     contact_maps: HashMap<(usize, usize), Vec<usize>>,
+    timing: Timing,
+}
+
+/// Seconds spent so far, by part (see [`Shell::timing`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timing {
+    /// Element residuals and tangents, and their scatter.
+    pub assembly: f64,
+    /// Contact search, pair residuals and tangents.
+    pub contact: f64,
+    /// Factorizations and solves.
+    pub solve: f64,
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -550,6 +580,7 @@ impl Shell {
             coupled: BTreeSet::new(),
             pairs: Vec::new(),
             contact_maps: HashMap::new(),
+            timing: Timing::default(),
             patches,
             offsets,
             num_nodes,
@@ -574,6 +605,49 @@ impl Shell {
         };
         shell.assemble_mass();
         Ok(shell)
+    }
+
+    /// The time spent so far in assembly, contact and linear solves.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+
+    /// Resets the timing counters.
+    pub fn reset_timing(&mut self) {
+        self.timing = Timing::default();
+    }
+
+    /// One Newton iteration of a generalized-α step (residual and tangent assembly, contact,
+    /// factorization, solve, update of `next.u`), converged or not: for profiling.
+    ///
+    /// # Errors
+    /// Degenerate elements, factorization failures.
+    pub fn step_iteration(
+        &mut self,
+        prev: &State,
+        next: &mut State,
+        dt: f64,
+        alpha: GenAlpha,
+        loads: &Loads,
+    ) -> Result<NewtonInfo, ShellError> {
+        let params = NewtonParams {
+            max_iterations: 1,
+            rtol: 0.0,
+            atol: 0.0,
+            dtol: 0.0,
+        };
+        match self.newton(
+            &mut next.u,
+            loads,
+            &params,
+            Time::Dynamic { prev, dt, alpha },
+        ) {
+            Err(ShellError::Newton { residuals, .. }) => Ok(NewtonInfo {
+                residuals,
+                seconds: (0.0, 0.0),
+            }),
+            other => other,
+        }
     }
 
     /// Switches leaflet–leaflet contact on (or off with `None`).
@@ -813,6 +887,77 @@ impl Shell {
         psi
     }
 
+    /// Adds −∫ m θ ds's gradient (and Hessian) into `r` (and `self.k`).
+    fn add_edge_moment(&mut self, em: &EdgeMoment, u: &[f64], tangent: bool, r: &mut [f64]) {
+        let s = &self.patches[em.patch].surface;
+        let off = self.offsets[em.patch];
+        let (ku, kv) = s.knot_vectors();
+        let mut ws = s.workspace(2);
+        let mut b = SurfaceBasis::default();
+        let e = em.axis;
+        for f in &em.edges {
+            let (along, fixed) = if f.dir == 0 { (kv, ku) } else { (ku, kv) };
+            let (lo, hi) = fixed.domain();
+            let at = if f.upper { hi } else { lo };
+            let g = GaussLegendre::new(along.degree() + 2);
+            // Derivative across the edge and along it.
+            let (dn, dt) = if f.dir == 0 { (1, 2) } else { (2, 1) };
+            for (_, a0, a1) in along.elements() {
+                for (&x, &w) in g.nodes.iter().zip(&g.weights) {
+                    let t = a0 + 0.5 * (x + 1.0) * (a1 - a0);
+                    let (uu, vv) = if f.dir == 0 { (at, t) } else { (t, at) };
+                    s.basis_with(uu, vv, &mut ws, &mut b);
+                    let (mut a, mut tan0) = ([0.0; 3], [0.0; 3]);
+                    for (k, &i) in b.index.iter().enumerate() {
+                        let n = i + off;
+                        for c in 0..3 {
+                            a[c] += b.d[dn][k] * (self.x0[n][c] + u[3 * n + c]);
+                            tan0[c] += b.d[dt][k] * self.x0[n][c];
+                        }
+                    }
+                    let ds = (tan0[0] * tan0[0] + tan0[1] * tan0[1] + tan0[2] * tan0[2]).sqrt()
+                        * w
+                        * 0.5
+                        * (a1 - a0);
+                    let aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+                    let exa = cross(&e, &a);
+                    let md = em.moment * ds;
+                    let nodes: Vec<usize> = b.index.iter().map(|i| i + off).collect();
+                    for (k, &n) in nodes.iter().enumerate() {
+                        for c in 0..3 {
+                            r[self.dof_of[3 * n + c]] -= md * b.d[dn][k] * exa[c] / aa;
+                        }
+                    }
+                    if tangent {
+                        let sk = skew_pos(&e);
+                        let h: [[f64; 3]; 3] = std::array::from_fn(|i| {
+                            std::array::from_fn(|j| sk[i][j] / aa - 2.0 * exa[i] * a[j] / (aa * aa))
+                        });
+                        let nb = nodes.len();
+                        let n3 = 3 * nb;
+                        let mut ke = vec![0.0; n3 * n3];
+                        for p in 0..nb {
+                            for q in 0..nb {
+                                let sc = -md * b.d[dn][p] * b.d[dn][q];
+                                for i in 0..3 {
+                                    for j in 0..3 {
+                                        ke[(3 * p + i) * n3 + 3 * q + j] = sc * h[i][j];
+                                    }
+                                }
+                            }
+                        }
+                        let dofs: Vec<usize> = nodes
+                            .iter()
+                            .flat_map(|&n| (0..3).map(move |c| 3 * n + c))
+                            .map(|i| self.dof_of[i])
+                            .collect();
+                        self.k.add_dense(&dofs, &ke);
+                    }
+                }
+            }
+        }
+    }
+
     /// The patches.
     pub fn patches(&self) -> &[Patch] {
         &self.patches
@@ -921,6 +1066,7 @@ impl Shell {
         tangent: bool,
         r: &mut [f64],
     ) -> Result<f64, ShellError> {
+        let t_start = std::time::Instant::now();
         let section = &self.section;
         let x0 = &self.x0;
         let qps = &self.qps;
@@ -975,7 +1121,13 @@ impl Shell {
                 }
             }
         }
+        let t_contact = std::time::Instant::now();
+        self.timing.assembly += (t_contact - t_start).as_secs_f64();
         energy += self.add_contact(u, tangent, r);
+        self.timing.contact += t_contact.elapsed().as_secs_f64();
+        for em in &loads.moments {
+            self.add_edge_moment(em, u, tangent, r);
+        }
         // Point and edge loads (dead).
         for pl in &loads.points {
             let s = &self.patches[pl.patch].surface;
@@ -1378,6 +1530,7 @@ impl Shell {
             lu.factor(&self.k)?;
             lu.solve_in_place(&mut rhs);
             info.seconds.1 += t1.elapsed().as_secs_f64();
+            self.timing.solve += t1.elapsed().as_secs_f64();
             self.expand(&rhs, &mut du_node);
             let (mut dn, mut un) = (0.0, 0.0);
             for (ui, di) in u.iter_mut().zip(&du_node) {
@@ -1734,6 +1887,12 @@ mod tests {
             let loads = Loads {
                 pressure: vec![3e3],
                 area_force: [10.0, -5.0, 2.0],
+                moments: vec![EdgeMoment {
+                    patch: 0,
+                    edges: vec![Face::new(0, true)],
+                    axis: [0.0, 0.6, 0.8],
+                    moment: 40.0,
+                }],
                 ..Loads::default()
             };
             let k = shell.tangent(&u, &loads).unwrap().clone();

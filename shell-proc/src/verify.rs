@@ -13,6 +13,7 @@
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
 //! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts, the three CAs agree within 3 %, and CA converges over three uniform refinements (successive differences shrink) |
+//! | `cantilever-moment` | cantilever under the end moment 2πEI/L rolls into a closed circle: the tip returns to the root within 1 % of L; at M/2 the tip sits where the arc of radius 2EI/M puts it |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
 //! Geometry: quarter/eighth models with the symmetry constraints of [`crate::shell`] on exact
@@ -33,7 +34,7 @@ use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
 use crate::shell::{
-    Constraint, EdgeLoad, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict,
+    Constraint, EdgeLoad, EdgeMoment, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict,
 };
 use protocol::message::GenAlpha;
 
@@ -55,6 +56,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "pinched-cylinder" => pinched_cylinder(quick),
         "hemisphere" => hemisphere(quick),
         "cantilever-shear" => cantilever_shear(quick),
+        "cantilever-moment" => cantilever_moment(quick),
         "plate-vibration" => plate_vibration(quick),
         "sphere-inflation" => sphere_inflation(quick),
         "fung-tube" => fung_tube(quick),
@@ -736,6 +738,8 @@ pub struct Closure {
     pub kinetic_ratio: f64,
     /// Steps that had to be retried with substeps.
     pub retried: usize,
+    /// The final state.
+    pub state: State,
 }
 
 /// Closes the analytic valve ([`crate::valve`]) under `mmhg` on the aortic side: the pressure
@@ -865,6 +869,7 @@ pub fn valve_closure(
         seconds: t0.elapsed().as_secs_f64(),
         kinetic_ratio: kin / kmax.max(1e-300),
         retried: substeps,
+        state,
     })
 }
 
@@ -925,6 +930,69 @@ fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
             0.0,
             0.75,
         ));
+    }
+    Ok(rows)
+}
+
+fn cantilever_moment(quick: bool) -> Result<Vec<Check>, ShellError> {
+    // L 12, b 1, h 0.1, E 1.2e6, ν 0: EI = 100, M_max = 2πEI/L = 50π/3.
+    let (l, b, h, e) = (12.0, 1.0, 0.1, 1.2e6);
+    let ei = e * b * h * h * h / 12.0;
+    let mmax = 2.0 * PI * ei / l;
+    let n = if quick { 16 } else { 32 };
+    let s =
+        NurbsSurface::tensor(&segment(l), &segment(b), |x, y| [x[0], y[0], 0.0]).expect("valid");
+    let s = refine(s, 3, n, 1);
+    let mut shell = Shell::new(
+        vec![patch("s", s)],
+        Section::new(Material::st_venant_kirchhoff(e, 0.0)?, h, 1),
+        1.0,
+        0.0,
+        &[Constraint::Clamped {
+            patch: "s".into(),
+            edge: "u0".into(),
+        }],
+    )?;
+    let mut u = vec![0.0; 3 * shell.num_nodes()];
+    let steps = 40;
+    let mut rows = Vec::new();
+    for k in 1..=steps {
+        let m = mmax * k as f64 / steps as f64;
+        let loads = Loads {
+            moments: vec![EdgeMoment {
+                patch: 0,
+                edges: vec![Face::new(0, true)],
+                axis: [0.0, -1.0, 0.0],
+                moment: m / b,
+            }],
+            ..Loads::default()
+        };
+        shell.solve_static(&mut u, &loads, &NewtonParams::default())?;
+        let (x, d) = shell.point(0, [1.0, 0.5], &u);
+        let tip = [x[0] + d[0], x[2] + d[2]];
+        if k == steps / 2 {
+            // An arc of radius ρ = EI/M through angle L/ρ = π: the tip at x = 0, z = 2ρ.
+            let rho = ei / m;
+            rows.push(Check::new(
+                "cantilever-moment",
+                format!("tip height at M_max/2 (half circle): 2EI/M, cubic {n}×1"),
+                tip[1],
+                2.0 * rho,
+                0.01,
+            ));
+        }
+        if k == steps {
+            let dist = (tip[0] * tip[0] + tip[1] * tip[1]).sqrt();
+            rows.push(Check::new(
+                "cantilever-moment",
+                format!(
+                    "tip distance from the root / L at M_max = 2πEI/L (full circle), cubic {n}×1"
+                ),
+                dist / l,
+                0.0,
+                0.01,
+            ));
+        }
     }
     Ok(rows)
 }

@@ -68,3 +68,10 @@ fn contact_plates() {
 fn valve_closure() {
     assert_check("valve-closure");
 }
+
+/// Cantilever under the end moment 2πEI/L rolls into a closed circle (tip back at the root
+/// within 1 % of L).
+#[test]
+fn cantilever_under_end_moment() {
+    assert_check("cantilever-moment");
+}
