@@ -38,6 +38,10 @@
 //! radius = 0.01                        # cm
 //! stiffness = 1e12                     # dyn/cm⁵
 //! exclude = 0.05                       # cm: pairs closer in the reference never touch
+//! [[participant.params.attach]]        # leaflet–wall penalty (eq. 12) over a parametric box
+//! patch = "plate"
+//! region = [[0.0, 1.0], [0.0, 0.1]]    # [u₀, u₁] × [v₀, v₁]
+//! beta = 1e8                           # β_disp, dyn/cm³
 //! [[participant.params.monitor]]       # points whose displacement is reported every step
 //! name = "tip"
 //! patch = "plate"
@@ -46,7 +50,11 @@
 //! Inputs: `pressure` (one value, dyn/cm², a follower pressure along a₁ × a₂ of every patch)
 //! and `qp_force` (3 per quadrature point, dyn: the immersed fluid's force). Outputs at n+αf,
 //! per quadrature point in [`Shell::quadrature_points`] order: `qp_position`, `qp_velocity`,
-//! `qp_normal` (3 each), `qp_weight` (current area weight |a₁ × a₂| dξ, cm²). Quantities per
+//! `qp_normal` (3 each), `qp_weight` (current area weight |a₁ × a₂| dξ, cm²). With `attach`
+//! regions also the input `attachment_displacement` (the wall's displacement at the penalty
+//! points, 3 each, zero if not read) and the output `attachment_force` (the penalty force on
+//! the wall there); the points' reference positions go to `<participant>-attachment-points.json`
+//! in the output directory, in the order of those fields (the artery's `attachment`). Quantities per
 //! step: `ca` (coaptation area, cm², all patches), `ca_<patch>`, `<monitor>_u{x,y,z}`,
 //! `newton_iterations`. Results: `shell.h5`/`shell.xdmf` (displacement, velocity on the
 //! tessellated midsurfaces).
@@ -63,7 +71,7 @@ use crate::ShellError;
 use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
-use crate::shell::{Constraint, Loads, NewtonParams, Patch, Shell, State, predict};
+use crate::shell::{Constraint, Loads, NewtonParams, Patch, Shell, State, WallPenalty, predict};
 
 /// The participant's parameters.
 #[derive(Clone, Debug, Deserialize)]
@@ -114,6 +122,9 @@ pub struct Params {
     /// Monitored points.
     #[serde(default)]
     pub monitor: Vec<Monitor>,
+    /// Leaflet–wall penalty regions (eq. 12).
+    #[serde(default)]
+    pub attach: Vec<AttachSpec>,
     /// Newton iterations allowed per solve.
     #[serde(default = "thirty")]
     pub max_newton_iterations: usize,
@@ -184,6 +195,23 @@ pub struct ContactSpec {
     /// Exclusion distance in the reference, cm.
     #[serde(default)]
     pub exclude: f64,
+}
+
+/// A leaflet–wall penalty region.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttachSpec {
+    /// Patch name.
+    pub patch: String,
+    /// [[u₀, u₁], [v₀, v₁]].
+    pub region: [[f64; 2]; 2],
+    /// β_disp, dyn/cm³.
+    #[serde(default = "beta_disp")]
+    pub beta: f64,
+}
+
+fn beta_disp() -> f64 {
+    1e8
 }
 
 /// A monitored point.
@@ -370,6 +398,25 @@ pub fn build_shell(
             exclude: c.exclude,
         }))?;
     }
+    let mut regions = Vec::new();
+    for (k, a) in params.attach.iter().enumerate() {
+        let pi = shell
+            .patches()
+            .iter()
+            .position(|p| p.name == a.patch)
+            .ok_or_else(|| {
+                ShellError::param(
+                    &format!("attach[{k}].patch"),
+                    format!("no patch `{}`", a.patch),
+                )
+            })?;
+        regions.push(WallPenalty {
+            patch: pi,
+            region: a.region,
+            beta: a.beta,
+        });
+    }
+    shell.set_wall_penalty(&regions)?;
     let mut monitors = Vec::new();
     for (k, m) in params.monitor.iter().enumerate() {
         let pi = shell
@@ -434,14 +481,16 @@ impl ShellParticipant {
     fn setup(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let (shell, monitors) = build_shell(&self.params, Path::new(&cfg.case_dir))?;
         let nq = shell.num_quadrature_points();
+        let na = shell.wall_points().len();
         let mut decl = Vec::new();
         for name in &cfg.inputs {
             let len = match name.as_str() {
                 "pressure" => 1,
                 "qp_force" => 3 * nq,
+                "attachment_displacement" if na > 0 => 3 * na,
                 other => {
                     return Err(format!(
-                        "shell: input `{other}` is not one it reads (pressure, qp_force)"
+                        "shell: input `{other}` is not one it reads (pressure, qp_force, attachment_displacement with `attach` regions)"
                     )
                     .into());
                 }
@@ -455,9 +504,10 @@ impl ShellParticipant {
             let len = match name.as_str() {
                 "qp_position" | "qp_velocity" | "qp_normal" => 3 * nq,
                 "qp_weight" => nq,
+                "attachment_force" if na > 0 => 3 * na,
                 other => {
                     return Err(format!(
-                        "shell: output `{other}` is not one it writes (qp_position, qp_velocity, qp_normal, qp_weight)"
+                        "shell: output `{other}` is not one it writes (qp_position, qp_velocity, qp_normal, qp_weight, attachment_force with `attach` regions)"
                     )
                     .into());
                 }
@@ -478,11 +528,13 @@ impl ShellParticipant {
         self.shell.as_ref().expect("initialized")
     }
 
-    /// Writes the outputs for the displacement/velocity at n+αf.
+    /// Writes the outputs for the displacement/velocity at n+αf (and the wall displacement the
+    /// penalty acted against).
     fn write_outputs(
         &self,
         u: &[f64],
         v: &[f64],
+        wall: Option<&[f64]>,
         outputs: &mut Outputs<'_, '_>,
     ) -> SolverResult<()> {
         let shell = self.shell();
@@ -503,6 +555,7 @@ impl ShellParticipant {
                     out.copy_from_slice(&normals.iter().flatten().copied().collect::<Vec<_>>())
                 }
                 "qp_weight" => out.copy_from_slice(&weights),
+                "attachment_force" => out.copy_from_slice(&shell.wall_forces(u, wall)),
                 other => return Err(format!("shell: unknown output `{other}`").into()),
             }
         }
@@ -554,6 +607,15 @@ impl Subsolver for ShellParticipant {
             std::fs::create_dir_all(&self.out_dir)?;
             self.write_results(0.0)?;
         }
+        let pts = self.shell().wall_points();
+        if !pts.is_empty() {
+            // For the artery's `attachment` parameter (same points, same order).
+            std::fs::create_dir_all(&self.out_dir)?;
+            let path = self
+                .out_dir
+                .join(format!("{}-attachment-points.json", cfg.participant));
+            std::fs::write(&path, serde_json::to_string(&pts)?)?;
+        }
         Ok(decl)
     }
 
@@ -563,7 +625,7 @@ impl Subsolver for ShellParticipant {
 
     fn initial_outputs(&mut self, outputs: &mut Outputs<'_, '_>) -> SolverResult<()> {
         let (u, v) = (self.state.u.clone(), self.state.v.clone());
-        self.write_outputs(&u, &v, outputs)
+        self.write_outputs(&u, &v, None, outputs)
     }
 
     fn predict(&mut self, step: &StepInfo) -> SolverResult<()> {
@@ -595,6 +657,9 @@ impl Subsolver for ShellParticipant {
         if let Ok(f) = inputs.get("qp_force") {
             loads.qp_forces = Some(f.to_vec());
         }
+        if let Ok(w) = inputs.get("attachment_displacement") {
+            loads.wall = Some(w.to_vec());
+        }
         let params = NewtonParams {
             max_iterations: self.params.max_newton_iterations,
             ..NewtonParams::default()
@@ -620,7 +685,7 @@ impl Subsolver for ShellParticipant {
             .map(|i| prev.v[i] + af * (next.v[i] - prev.v[i]))
             .collect();
         self.next = next;
-        self.write_outputs(&u, &v, outputs)
+        self.write_outputs(&u, &v, loads.wall.as_deref(), outputs)
     }
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {

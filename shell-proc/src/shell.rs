@@ -122,9 +122,29 @@ pub struct EdgeMoment {
     pub moment: f64,
 }
 
+/// The leaflet–wall penalty of paper eq. 12 over a parametric box of a patch (the part of the
+/// leaflet, or its fictitious extension, inside the artery wall):
+/// ```text
+/// + ∫ β_disp (w_sh − w_so)·(y_sh − y_so) dΓ,
+/// ```
+/// with the wall displacement y_so given at the box's quadrature points ([`Loads::wall`]:
+/// zero in standalone runs, the artery's in coupled ones).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WallPenalty {
+    /// Patch index.
+    pub patch: usize,
+    /// [u₀, u₁] × [v₀, v₁].
+    pub region: [[f64; 2]; 2],
+    /// β_disp, dyn/cm³.
+    pub beta: f64,
+}
+
 /// Loads of one solve.
 #[derive(Clone, Debug, Default)]
 pub struct Loads {
+    /// Wall displacement at the penalty points ([`Shell::wall_points`]), 3 per point (none:
+    /// zero).
+    pub wall: Option<Vec<f64>>,
     /// Edge moments.
     pub moments: Vec<EdgeMoment>,
     /// Follower pressure along the current normal a₁ × a₂ (dyn/cm²), per patch (empty: none).
@@ -286,6 +306,8 @@ pub struct Shell {
     /// Scatter maps of the element pairs in contact (for the current pattern).
     contact_maps: HashMap<(usize, usize), Vec<usize>>,
     timing: Timing,
+    /// Leaflet–wall penalty points: (quadrature point, β).
+    wall_qps: Vec<(usize, f64)>,
 }
 
 /// Seconds spent so far, by part (see [`Shell::timing`]).
@@ -581,6 +603,7 @@ impl Shell {
             pairs: Vec::new(),
             contact_maps: HashMap::new(),
             timing: Timing::default(),
+            wall_qps: Vec::new(),
             patches,
             offsets,
             num_nodes,
@@ -605,6 +628,120 @@ impl Shell {
         };
         shell.assemble_mass();
         Ok(shell)
+    }
+
+    /// Sets the leaflet–wall penalty regions (replacing earlier ones).
+    ///
+    /// # Errors
+    /// A patch that does not exist, β ≤ 0, or a region that holds no quadrature point.
+    pub fn set_wall_penalty(&mut self, regions: &[WallPenalty]) -> Result<(), ShellError> {
+        let mut pts = Vec::new();
+        for (k, w) in regions.iter().enumerate() {
+            if w.patch >= self.patches.len() {
+                return Err(ShellError::param(
+                    &format!("attach[{k}].patch"),
+                    format!("no patch {}", w.patch),
+                ));
+            }
+            if !(w.beta > 0.0 && w.beta.is_finite()) {
+                return Err(ShellError::param(
+                    &format!("attach[{k}].beta"),
+                    format!("must be positive, got {}", w.beta),
+                ));
+            }
+            let before = pts.len();
+            for el in &self.elements {
+                if el.patch != w.patch {
+                    continue;
+                }
+                for q in el.qps.clone() {
+                    let uv = self.qps[q].uv;
+                    if (w.region[0][0]..=w.region[0][1]).contains(&uv[0])
+                        && (w.region[1][0]..=w.region[1][1]).contains(&uv[1])
+                    {
+                        pts.push((q, w.beta));
+                    }
+                }
+            }
+            if pts.len() == before {
+                return Err(ShellError::param(
+                    &format!("attach[{k}].region"),
+                    format!(
+                        "{:?} holds no quadrature point of patch `{}`",
+                        w.region, self.patches[w.patch].name
+                    ),
+                ));
+            }
+        }
+        self.wall_qps = pts;
+        Ok(())
+    }
+
+    /// Reference positions of the leaflet–wall penalty points (where the artery reports its
+    /// displacement).
+    pub fn wall_points(&self) -> Vec<V3> {
+        self.wall_qps.iter().map(|&(q, _)| self.qp_ref[q]).collect()
+    }
+
+    /// The penalty forces on the wall at its points, β (y_sh − y_so) dA (3 per point), for
+    /// shell displacement `u` and wall displacement `wall` (none: zero).
+    pub fn wall_forces(&self, u: &[f64], wall: Option<&[f64]>) -> Vec<f64> {
+        let y = self.quadrature_values(u);
+        let mut f = Vec::with_capacity(3 * self.wall_qps.len());
+        for (k, &(q, beta)) in self.wall_qps.iter().enumerate() {
+            let da = self.qps[q].w * self.qps[q].reference.area;
+            for c in 0..3 {
+                let ys = wall.map_or(0.0, |w| w[3 * k + c]);
+                f.push(beta * (y[q][c] - ys) * da);
+            }
+        }
+        f
+    }
+
+    /// Adds the penalty's residual (and tangent).
+    fn add_wall_penalty(
+        &mut self,
+        u: &[f64],
+        wall: Option<&[f64]>,
+        tangent: bool,
+        r: &mut [f64],
+    ) -> f64 {
+        let mut energy = 0.0;
+        for (k, &(q, beta)) in self.wall_qps.clone().iter().enumerate() {
+            let el = &self.elements[self.qp_elem[q]];
+            let qp = &self.qps[q];
+            let da = qp.w * qp.reference.area;
+            let mut y = [0.0; 3];
+            for (a, &n) in el.nodes.iter().enumerate() {
+                for c in 0..3 {
+                    y[c] += qp.basis[0][a] * u[3 * n + c];
+                }
+            }
+            let gap: V3 = std::array::from_fn(|c| y[c] - wall.map_or(0.0, |w| w[3 * k + c]));
+            energy += 0.5 * beta * da * (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
+            for (a, &n) in el.nodes.iter().enumerate() {
+                for c in 0..3 {
+                    r[self.dof_of[3 * n + c]] += beta * da * qp.basis[0][a] * gap[c];
+                }
+            }
+            if tangent {
+                let nb = el.nodes.len();
+                let n3 = 3 * nb;
+                let mut ke = vec![0.0; n3 * n3];
+                for a in 0..nb {
+                    for b in 0..nb {
+                        let v = beta * da * qp.basis[0][a] * qp.basis[0][b];
+                        for c in 0..3 {
+                            ke[(3 * a + c) * n3 + 3 * b + c] = v;
+                        }
+                    }
+                }
+                for (kk, &pos) in el.map.iter().enumerate() {
+                    self.k.values_mut()[pos] += ke[kk];
+                }
+            }
+        }
+        energy
     }
 
     /// The time spent so far in assembly, contact and linear solves.
@@ -1125,6 +1262,16 @@ impl Shell {
         self.timing.assembly += (t_contact - t_start).as_secs_f64();
         energy += self.add_contact(u, tangent, r);
         self.timing.contact += t_contact.elapsed().as_secs_f64();
+        if !self.wall_qps.is_empty() {
+            if let Some(w) = &loads.wall {
+                assert_eq!(
+                    w.len(),
+                    3 * self.wall_qps.len(),
+                    "wall displacement: 3 per penalty point"
+                );
+            }
+            energy += self.add_wall_penalty(u, loads.wall.as_deref(), tangent, r);
+        }
         for em in &loads.moments {
             self.add_edge_moment(em, u, tangent, r);
         }
@@ -2001,6 +2148,90 @@ mod tests {
                 kd[i]
             );
         }
+    }
+
+    /// A plate held only by the leaflet–wall penalty over a band at one end: a prescribed
+    /// rigid wall motion carries it along rigidly, and under an end load the wall forces
+    /// balance the load (their resultant equals it).
+    #[test]
+    fn wall_penalty_carries_the_leaflet_and_balances_the_load() {
+        let s = NurbsSurface::tensor(
+            &iga::curve::NurbsCurve::new(
+                iga::knots::KnotVector::uniform(1, 1),
+                vec![[0.0], [2.0]],
+                vec![1.0, 1.0],
+            )
+            .unwrap(),
+            &iga::curve::NurbsCurve::new(
+                iga::knots::KnotVector::uniform(1, 1),
+                vec![[0.0], [1.0]],
+                vec![1.0, 1.0],
+            )
+            .unwrap(),
+            |x, y| [x[0], y[0], 0.0],
+        )
+        .unwrap();
+        let s = refine(s, 3, 8, 4);
+        let mut shell = Shell::new(
+            vec![Patch {
+                name: "p".into(),
+                surface: s,
+                edges: BTreeMap::new(),
+            }],
+            Section::new(Material::st_venant_kirchhoff(1e6, 0.3).unwrap(), 0.05, 1),
+            1.0,
+            0.0,
+            &[],
+        )
+        .unwrap();
+        shell
+            .set_wall_penalty(&[WallPenalty {
+                patch: 0,
+                region: [[0.0, 0.25], [0.0, 1.0]],
+                beta: 1e8,
+            }])
+            .unwrap();
+        let np = shell.wall_points().len();
+        assert!(np > 0 && shell.wall_points().iter().all(|x| x[0] <= 0.5 + 1e-12));
+        // Rigid wall motion: the whole plate follows.
+        let d = [0.01, -0.02, 0.03];
+        let wall: Vec<f64> = (0..np).flat_map(|_| d).collect();
+        let loads = Loads {
+            wall: Some(wall.clone()),
+            ..Loads::default()
+        };
+        let mut u = vec![0.0; 3 * shell.num_nodes()];
+        shell
+            .solve_static(&mut u, &loads, &NewtonParams::default())
+            .unwrap();
+        for (k, x) in u.iter().enumerate() {
+            assert!(
+                (x - d[k % 3]).abs() < 1e-10,
+                "control point {} moved {x}",
+                k / 3
+            );
+        }
+        // A transverse end load: the wall forces add up to it.
+        let f = 0.5;
+        let loads = Loads {
+            wall: Some(vec![0.0; 3 * np]),
+            edges: vec![EdgeLoad {
+                patch: 0,
+                edges: vec![Face::new(0, true)],
+                force: [0.0, 0.0, f],
+            }],
+            ..Loads::default()
+        };
+        let mut u = vec![0.0; 3 * shell.num_nodes()];
+        shell
+            .solve_static(&mut u, &loads, &NewtonParams::default())
+            .unwrap();
+        let fw = shell.wall_forces(&u, None);
+        let total: V3 = std::array::from_fn(|c| (0..np).map(|k| fw[3 * k + c]).sum());
+        assert!(
+            (total[2] - f).abs() < 1e-8 * f && total[0].abs() < 1e-8 && total[1].abs() < 1e-8,
+            "{total:?}"
+        );
     }
 
     #[test]

@@ -772,7 +772,7 @@ pub fn valve_closure(
     // The aortic side is the one facing +z at the belly: push away from it.
     let zero = vec![0.0; 3 * shell.num_nodes()];
     let (normals, _) = shell.quadrature_normals(&zero);
-    let mut sign = vec![0.0; 3];
+    let mut sign = [0.0; 3];
     for (q, (patch, _, _)) in shell.quadrature_points().enumerate() {
         sign[patch] += normals[q][2];
     }

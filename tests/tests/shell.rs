@@ -84,3 +84,171 @@ fn bad_shell_parameters_are_refused_at_check_with_the_field_named() {
         }
     }
 }
+
+/// Leaflet–wall coupling across processes (paper eq. 12): a soft flat leaflet whose end band
+/// lies inside the wall of a tube inflated by 100 mmHg is held only by the penalty. The artery
+/// sends its displacement at the band's quadrature points, the shell the penalty forces back.
+/// The band follows the wall: its radial displacement is the nearly incompressible wall's
+/// a u_r(a)/r at its radius (within 3 %), and the forces on the free leaflet balance.
+#[test]
+fn leaflet_follows_the_inflating_wall_through_the_penalty() {
+    let dir = scratch("shell-artery-attach");
+    let shell_params = r#"
+material = "neo-hookean"
+shear_modulus = 1e5
+thickness = 0.02
+density = 1.0
+damping = 2000.0
+output_every = 0
+refine = { degree = 3, parts = [6, 2] }
+[[patch]]
+name = "flap"
+degrees = [1, 1]
+knots = [[0, 0, 1, 1], [0, 0, 1, 1]]
+points = [[0.3, 0.05, 0.15], [1.2, 0.05, 0.15], [0.3, 0.05, 0.35], [1.2, 0.05, 0.35]]
+[[attach]]
+patch = "flap"
+region = [[0.84, 1.0], [0.0, 1.0]]
+[[monitor]]
+name = "band"
+patch = "flap"
+uv = [0.92, 0.5]
+"#;
+    let params: shell_proc::participant::Params = toml::from_str(shell_params).unwrap();
+    let (shell, _) = shell_proc::participant::build_shell(&params, &dir).unwrap();
+    let pts = shell.wall_points();
+    assert!(
+        pts.iter().all(|p| (1.0..1.25).contains(&p[0].hypot(p[1]))),
+        "band inside the wall"
+    );
+    let points: Vec<String> = pts
+        .iter()
+        .map(|p| format!("[{:e}, {:e}, {:e}]", p[0], p[1], p[2]))
+        .collect();
+    let indented: String = shell_params
+        .lines()
+        .map(|l| {
+            if l.starts_with('[') && !l.starts_with("[[") || l.starts_with("[[") {
+                l.replacen('[', "[participant.params.", 1).replacen(
+                    "[participant.params.[",
+                    "[[participant.params.",
+                    1,
+                )
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let text = format!(
+        r#"
+[case]
+name = "attach"
+[time]
+dt = 1e-4
+steps = 300
+rho_inf = 0.5
+
+[[participant]]
+name = "load"
+role = "fluid"
+kind = "prescribed"
+writes = ["pressure"]
+reads = ["lumen_stretch"]
+[participant.params.outputs.pressure]
+len = 1
+table = [[0.0, 0.0], [0.005, 133322.0]]
+
+[[participant]]
+name = "artery"
+role = "artery"
+kind = "solver"
+reads = ["pressure", "attachment_force"]
+writes = ["lumen_stretch", "attachment_displacement"]
+[participant.params]
+youngs_modulus = 1e7
+poisson_ratio = 0.45
+damping = 1e4
+output_every = 0
+attachment = [{}]
+[participant.params.mesh]
+inner_radius = 1.0
+outer_radius = 1.25
+length = 0.5
+elements = [2, 3, 1]
+[[participant.params.constraint]]
+kind = "sliding"
+face = "inlet"
+[[participant.params.constraint]]
+kind = "sliding"
+face = "outlet"
+[[participant.params.constraint]]
+kind = "symmetry"
+axis = 0
+[[participant.params.constraint]]
+kind = "symmetry"
+axis = 1
+
+[[participant]]
+name = "leaflet"
+role = "shell"
+kind = "solver"
+reads = ["attachment_displacement"]
+writes = ["attachment_force"]
+[participant.params]
+{}
+
+[coupling]
+scheme = "serial"
+order = ["load", "artery", "leaflet"]
+max_iterations = 30
+[[coupling.convergence]]
+field = "attachment_displacement"
+relative = 1e-8
+"#,
+        points.join(", "),
+        indented
+    );
+    let o = run_case(&dir, &text, "run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f = hdf5::File::open(dir.join("out/interface.h5")).unwrap();
+    let stretch: Vec<f64> = f
+        .dataset("/fields/artery/lumen_stretch/values")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let ua = (stretch.last().unwrap() - 1.0) * 1.0;
+    let s = summary(&dir.join("out"));
+    let last = |k: &str| {
+        s["series"][k]
+            .as_array()
+            .unwrap()
+            .last()
+            .unwrap()
+            .as_f64()
+            .unwrap()
+    };
+    let (x, y) = (0.3 + 0.92 * 0.9, 0.05);
+    let r = f64::hypot(x, y);
+    let (ux, uy) = (last("leaflet.band_ux"), last("leaflet.band_uy"));
+    let ur = (ux * x + uy * y) / r;
+    let expect = ua * 1.0 / r;
+    eprintln!("band u_r {ur:.6e}, a u_r(a)/r {expect:.6e}, u_r(a) {ua:.6e}");
+    assert!(
+        ((ur - expect) / expect).abs() < 0.03,
+        "band u_r {ur} vs {expect}"
+    );
+    // The penalty forces on the leaflet (the only forces on it) balance.
+    let forces = f
+        .dataset("/fields/leaflet/attachment_force/values")
+        .unwrap();
+    let shape = forces.shape();
+    let all: Vec<f64> = forces.read_raw().unwrap();
+    let row = &all[(shape[0] - 1) * shape[1]..];
+    let total: Vec<f64> = (0..3).map(|c| row.chunks(3).map(|p| p[c]).sum()).collect();
+    let scale: f64 = row.iter().map(|v| v.abs()).sum();
+    assert!(
+        total.iter().all(|t| t.abs() <= 1e-3 * scale),
+        "resultant {total:?} of {scale}"
+    );
+}
