@@ -42,6 +42,11 @@
 //! patch = "plate"
 //! region = [[0.0, 1.0], [0.0, 0.1]]    # [u₀, u₁] × [v₀, v₁]
 //! beta = 1e8                           # β_disp, dyn/cm³
+//! [participant.params.loads]           # loads of the case, added at every step
+//! area_force = [0.0, 0.0, -90.0]       # dyn/cm² of reference area (a self-weight)
+//! pressure = { plate = 100.0 }         # follower, dyn/cm², per patch
+//! point = [{ patch = "plate", uv = [1.0, 1.0], force = [0.0, 0.0, -1.0] }]
+//! edge = [{ patch = "plate", edge = "u1", force = [0.0, 0.0, 0.4] }]   # dyn/cm
 //! [[participant.params.monitor]]       # points whose displacement is reported every step
 //! name = "tip"
 //! patch = "plate"
@@ -56,8 +61,9 @@
 //! the wall there); the points' reference positions go to `<participant>-attachment-points.json`
 //! in the output directory, in the order of those fields (the artery's `attachment`). Quantities per
 //! step: `ca` (coaptation area, cm², all patches), `ca_<patch>`, `<monitor>_u{x,y,z}`,
-//! `newton_iterations`. Results: `shell.h5`/`shell.xdmf` (displacement, velocity on the
-//! tessellated midsurfaces).
+//! `newton_iterations`. Results: `shell.h5`/`shell.xdmf` on the tessellated midsurfaces:
+//! displacement, velocity, von Mises of the midsurface Cauchy stress and the contact status
+//! (quadrature-point values lumped onto the control points, then sampled).
 
 use std::path::{Path, PathBuf};
 
@@ -125,6 +131,9 @@ pub struct Params {
     /// Leaflet–wall penalty regions (eq. 12).
     #[serde(default)]
     pub attach: Vec<AttachSpec>,
+    /// Loads given in the case (added to the inputs at every solve).
+    #[serde(default)]
+    pub loads: LoadSpec,
     /// Newton iterations allowed per solve.
     #[serde(default = "thirty")]
     pub max_newton_iterations: usize,
@@ -197,6 +206,48 @@ pub struct ContactSpec {
     pub exclude: f64,
 }
 
+/// Loads given in the case: a benchmark needs no code.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSpec {
+    /// Dead force per unit reference area, dyn/cm² (e.g. a self-weight).
+    #[serde(default)]
+    pub area_force: [f64; 3],
+    /// Point loads.
+    #[serde(default)]
+    pub point: Vec<PointSpec>,
+    /// Dead loads per unit reference length on edges.
+    #[serde(default)]
+    pub edge: Vec<EdgeSpec>,
+    /// Follower pressure per patch name (dyn/cm², along a₁ × a₂), added to the `pressure` input.
+    #[serde(default)]
+    pub pressure: std::collections::BTreeMap<String, f64>,
+}
+
+/// A point load of the case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointSpec {
+    /// Patch name.
+    pub patch: String,
+    /// (u, v).
+    pub uv: [f64; 2],
+    /// Force, dyn.
+    pub force: [f64; 3],
+}
+
+/// An edge load of the case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EdgeSpec {
+    /// Patch name.
+    pub patch: String,
+    /// Edge (named, or u0 … v1).
+    pub edge: String,
+    /// Force per unit reference length, dyn/cm.
+    pub force: [f64; 3],
+}
+
 /// A leaflet–wall penalty region.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -254,6 +305,79 @@ impl Params {
 
 /// A monitored point resolved: name, patch index, (u, v).
 pub type MonitorPoint = (String, usize, [f64; 2]);
+
+/// The case's loads resolved against `shell` (patch names, edges, parameter domains).
+///
+/// # Errors
+/// Unknown patches or edges, points outside the parameter domain, non-finite values.
+pub fn case_loads(spec: &LoadSpec, shell: &Shell) -> Result<Loads, ShellError> {
+    let patch = |name: &str, field: &str| -> Result<usize, ShellError> {
+        shell
+            .patches()
+            .iter()
+            .position(|p| p.name == name)
+            .ok_or_else(|| ShellError::param(field, format!("no patch `{name}`")))
+    };
+    let finite = |v: &[f64], field: &str| -> Result<(), ShellError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(ShellError::param(field, format!("{v:?} is not finite")))
+        }
+    };
+    finite(&spec.area_force, "loads.area_force")?;
+    let mut loads = Loads {
+        area_force: spec.area_force,
+        pressure: vec![0.0; shell.patches().len()],
+        ..Loads::default()
+    };
+    for (name, p) in &spec.pressure {
+        let i = patch(name, &format!("loads.pressure.{name}"))?;
+        finite(&[*p], &format!("loads.pressure.{name}"))?;
+        loads.pressure[i] = *p;
+    }
+    for (k, pt) in spec.point.iter().enumerate() {
+        let field = format!("loads.point[{k}]");
+        let i = patch(&pt.patch, &format!("{field}.patch"))?;
+        finite(&pt.force, &format!("{field}.force"))?;
+        let (ku, kv) = shell.patches()[i].surface.knot_vectors();
+        let (du, dv) = (ku.domain(), kv.domain());
+        if !(du.0..=du.1).contains(&pt.uv[0]) || !(dv.0..=dv.1).contains(&pt.uv[1]) {
+            return Err(ShellError::param(
+                &format!("{field}.uv"),
+                format!("{:?} lies outside {du:?} × {dv:?}", pt.uv),
+            ));
+        }
+        loads.points.push(crate::shell::PointLoad {
+            patch: i,
+            uv: pt.uv,
+            force: pt.force,
+        });
+    }
+    for (k, e) in spec.edge.iter().enumerate() {
+        let field = format!("loads.edge[{k}]");
+        let i = patch(&e.patch, &format!("{field}.patch"))?;
+        finite(&e.force, &format!("{field}.force"))?;
+        let p = &shell.patches()[i];
+        let edges = match p.edges.get(&e.edge) {
+            Some(f) => f.clone(),
+            None => vec![
+                iga::io::parse_face(&e.edge, 2, &format!("{field}.edge")).map_err(|_| {
+                    ShellError::param(
+                        &format!("{field}.edge"),
+                        format!("patch `{}` has no edge `{}`", p.name, e.edge),
+                    )
+                })?,
+            ],
+        };
+        loads.edges.push(crate::shell::EdgeLoad {
+            patch: i,
+            edges,
+            force: e.force,
+        });
+    }
+    Ok(loads)
+}
 
 /// Builds the shell of `params` (files relative to `case_dir`); returns it with the monitored
 /// points resolved to (patch index, uv).
@@ -451,6 +575,7 @@ pub struct ShellParticipant {
     params: Params,
     shell: Option<Shell>,
     monitors: Vec<MonitorPoint>,
+    base_loads: Loads,
     state: State,
     next: State,
     out_dir: PathBuf,
@@ -470,6 +595,7 @@ impl ShellParticipant {
             params,
             shell: None,
             monitors: Vec::new(),
+            base_loads: Loads::default(),
             state: State::zeros(0),
             next: State::zeros(0),
             out_dir: PathBuf::from(&cfg.out_dir),
@@ -519,6 +645,7 @@ impl ShellParticipant {
         }
         self.state = State::zeros(3 * shell.num_nodes());
         self.next = self.state.clone();
+        self.base_loads = case_loads(&self.params.loads, &shell)?;
         self.shell = Some(shell);
         self.monitors = monitors;
         Ok(decl)
@@ -586,15 +713,25 @@ impl ShellParticipant {
             .zip(&self.state.u)
             .map(|(x, d)| x + d)
             .collect();
+        let vm = shell.lump(&shell.von_mises(&self.state.u)?);
+        let contact = shell.lump(&shell.contact_status());
         let (tess, w) = self.writer.as_mut().expect("created");
-        let (mut geom, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut geom, mut d, mut v, mut s1, mut c1) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         tess.sample(&moved, 3, &mut geom);
         tess.sample(&self.state.u, 3, &mut d);
         tess.sample(&self.state.v, 3, &mut v);
+        tess.sample(&vm, 1, &mut s1);
+        tess.sample(&contact, 1, &mut c1);
         w.write_step(
             t,
             Some(&geom),
-            &[("displacement", 3, &d), ("velocity", 3, &v)],
+            &[
+                ("displacement", 3, &d),
+                ("velocity", 3, &v),
+                ("von_mises", 1, &s1),
+                ("contact", 1, &c1),
+            ],
         )?;
         Ok(())
     }
@@ -649,10 +786,11 @@ impl Subsolver for ShellParticipant {
                 .into());
             }
         }
-        let np = self.shell().patches().len();
-        let mut loads = Loads::default();
+        let mut loads = self.base_loads.clone();
         if let Ok(p) = inputs.get("pressure") {
-            loads.pressure = vec![p[0]; np];
+            for x in &mut loads.pressure {
+                *x += p[0];
+            }
         }
         if let Ok(f) = inputs.get("qp_force") {
             loads.qp_forces = Some(f.to_vec());
@@ -748,5 +886,89 @@ impl Subsolver for ShellParticipant {
         }
         self.state = st;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A benchmark written as case parameters only: the Scordelis–Lo roof (quarter, one
+    /// rational quadratic patch refined to cubic 8×8, self-weight, diaphragm and symmetry
+    /// edges) gives the free-edge deflection 0.3006 within 1 %.
+    #[test]
+    fn scordelis_lo_from_case_parameters() {
+        let (r, phi) = (25.0f64, 40.0f64.to_radians());
+        let h = (0.5 * phi).cos();
+        let m = r / h;
+        // The arc (x = R sin θ, z = R cos θ) × y ∈ [0, 25], u along the arc.
+        let arc = [
+            [0.0, r],
+            [m * (0.5 * phi).sin(), m * (0.5 * phi).cos()],
+            [r * phi.sin(), r * phi.cos()],
+        ];
+        let mut pts = Vec::new();
+        let mut ws = Vec::new();
+        for y in [0.0, 25.0] {
+            for (k, a) in arc.iter().enumerate() {
+                pts.push(format!("[{:e}, {y:e}, {:e}]", a[0], a[1]));
+                ws.push(if k == 1 { h } else { 1.0 });
+            }
+        }
+        let text = format!(
+            r#"
+material = "st-venant-kirchhoff"
+youngs_modulus = 4.32e8
+poisson_ratio = 0.0
+thickness = 0.25
+thickness_points = 1
+refine = {{ degree = 3, parts = [8, 8] }}
+[[patch]]
+name = "roof"
+degrees = [2, 1]
+knots = [[0, 0, 0, 1, 1, 1], [0, 0, 1, 1]]
+points = [{}]
+weights = [{}]
+edges = {{ diaphragm = ["v0"], crown = ["u0"], middle = ["v1"] }}
+[[constraint]]
+kind = "fixed"
+patch = "roof"
+edge = "diaphragm"
+components = [0, 2]
+[[constraint]]
+kind = "symmetry"
+patch = "roof"
+edge = "middle"
+axis = 1
+[[constraint]]
+kind = "symmetry"
+patch = "roof"
+edge = "crown"
+axis = 0
+[loads]
+area_force = [0.0, 0.0, -90.0]
+"#,
+            pts.join(", "),
+            ws.iter()
+                .map(|w| format!("{w:e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let params: Params = toml::from_str(&text).unwrap();
+        let (mut shell, _) = build_shell(&params, Path::new(".")).unwrap();
+        let loads = case_loads(&params.loads, &shell).unwrap();
+        let u = shell.solve_linear(&loads).unwrap();
+        let (_, d) = shell.point(0, [1.0, 1.0], &u);
+        assert!(
+            (-d[2] - 0.3006).abs() < 0.01 * 0.3006,
+            "deflection {}",
+            -d[2]
+        );
+        // Loads on entities that do not exist are refused with the field named.
+        let bad: LoadSpec =
+            toml::from_str("edge = [{ patch = \"roof\", edge = \"rim\", force = [0, 0, 1] }]")
+                .unwrap();
+        let e = case_loads(&bad, &shell).unwrap_err().to_string();
+        assert!(e.contains("loads.edge[0].edge") && e.contains("rim"), "{e}");
     }
 }

@@ -833,6 +833,100 @@ impl Shell {
         area
     }
 
+    /// Von Mises of the midsurface Cauchy stress at each quadrature point, dyn/cm²: with the
+    /// midsurface S^αβ (ξ₃ = 0), σ = S^αβ a_α ⊗ a_β / J in the tangent plane (J = 1 for the
+    /// incompressible models, the area ratio for St. Venant–Kirchhoff), then
+    /// √(σ₁² − σ₁σ₂ + σ₂²) of its principal values.
+    ///
+    /// # Errors
+    /// A degenerate point.
+    pub fn von_mises(&self, u: &[f64]) -> Result<Vec<f64>, ShellError> {
+        let mut out = vec![0.0; self.qps.len()];
+        for el in &self.elements {
+            for q in el.qps.clone() {
+                let qp = &self.qps[q];
+                let mut qv = [[0.0; 3]; 5];
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    for r in 0..5 {
+                        for c in 0..3 {
+                            qv[r][c] += qp.basis[r + 1][a] * (self.x0[n][c] + u[3 * n + c]);
+                        }
+                    }
+                }
+                let (st, _, len) = crate::kinematics::strains(&qp.reference, &qv);
+                let (_, sv, _) = self.section.material.evaluate(
+                    &qp.reference.metric,
+                    &qp.reference.metric_inv,
+                    &[st[0], st[1], st[2]],
+                )?;
+                let j = if self.section.material.is_incompressible() {
+                    1.0
+                } else {
+                    len / qp.reference.area
+                };
+                // σ in the orthonormal tangent basis (e₁ = a₁/|a₁|, e₂ ⊥ in the plane).
+                let (a1, a2) = (qv[0], qv[1]);
+                let l1 = (a1[0] * a1[0] + a1[1] * a1[1] + a1[2] * a1[2]).sqrt();
+                let e1 = a1.map(|x| x / l1);
+                let nrm = cross(&a1, &a2).map(|x| x / len);
+                let e2 = cross(&nrm, &e1);
+                let comp = |a: &V3, e: &V3| a[0] * e[0] + a[1] * e[1] + a[2] * e[2];
+                let g = [
+                    [comp(&a1, &e1), comp(&a1, &e2)],
+                    [comp(&a2, &e1), comp(&a2, &e2)],
+                ];
+                let sm = [[sv[0], sv[2]], [sv[2], sv[1]]];
+                let mut sig = [[0.0; 2]; 2];
+                for i in 0..2 {
+                    for k in 0..2 {
+                        for a in 0..2 {
+                            for b in 0..2 {
+                                sig[i][k] += sm[a][b] * g[a][i] * g[b][k] / j;
+                            }
+                        }
+                    }
+                }
+                let (m, d) = (
+                    0.5 * (sig[0][0] + sig[1][1]),
+                    (0.25 * (sig[0][0] - sig[1][1]).powi(2) + sig[0][1] * sig[0][1]).sqrt(),
+                );
+                let (s1, s2) = (m + d, m - d);
+                out[q] = (s1 * s1 - s1 * s2 + s2 * s2).sqrt();
+            }
+        }
+        Ok(out)
+    }
+
+    /// Quadrature-point values lumped onto the control points: c_A = Σ_q R_A w_q f_q / Σ_q R_A w_q.
+    pub fn lump(&self, f: &[f64]) -> Vec<f64> {
+        let mut num = vec![0.0; self.num_nodes];
+        let mut den = vec![0.0; self.num_nodes];
+        for el in &self.elements {
+            for q in el.qps.clone() {
+                let w = self.qps[q].w * self.qps[q].reference.area;
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    let r = self.qps[q].basis[0][a] * w;
+                    num[n] += r * f[q];
+                    den[n] += r;
+                }
+            }
+        }
+        num.iter()
+            .zip(&den)
+            .map(|(a, b)| if *b != 0.0 { a / b } else { 0.0 })
+            .collect()
+    }
+
+    /// 1 at the quadrature points in contact at the last residual evaluation, else 0.
+    pub fn contact_status(&self) -> Vec<f64> {
+        let mut on = vec![0.0; self.qps.len()];
+        for p in &self.pairs {
+            on[p.a] = 1.0;
+            on[p.b] = 1.0;
+        }
+        on
+    }
+
     /// A node-space field (3 per control point) at the quadrature points.
     pub fn quadrature_values(&self, f: &[f64]) -> Vec<V3> {
         let mut x = vec![[0.0; 3]; self.qps.len()];
@@ -2232,6 +2326,51 @@ mod tests {
             (total[2] - f).abs() < 1e-8 * f && total[0].abs() < 1e-8 && total[1].abs() < 1e-8,
             "{total:?}"
         );
+    }
+
+    /// Uniaxial stretch λ = 2 of an incompressible neo-Hookean sheet (μ 1.5e6) with the
+    /// transverse stretch λ^(−1/2): the midsurface von Mises stress is the uniaxial Cauchy stress
+    /// μ(λ² − 1/λ) = 5.25e6 at every quadrature point.
+    #[test]
+    fn von_mises_of_uniaxial_tension() {
+        let line = |l: f64| {
+            iga::curve::NurbsCurve::new(
+                iga::knots::KnotVector::uniform(1, 1),
+                vec![[0.0], [l]],
+                vec![1.0, 1.0],
+            )
+            .unwrap()
+        };
+        let s = refine(
+            NurbsSurface::tensor(&line(2.0), &line(1.0), |x, y| [x[0], y[0], 0.0]).unwrap(),
+            3,
+            3,
+            2,
+        );
+        let shell = Shell::new(
+            vec![Patch {
+                name: "p".into(),
+                surface: s,
+                edges: BTreeMap::new(),
+            }],
+            Section::new(Material::neo_hookean(1.5e6).unwrap(), 0.01, 3),
+            1.0,
+            0.0,
+            &[],
+        )
+        .unwrap();
+        let lam: f64 = 2.0;
+        let u: Vec<f64> = shell
+            .reference_points()
+            .iter()
+            .flat_map(|x| [(lam - 1.0) * x[0], (lam.powf(-0.5) - 1.0) * x[1], 0.0])
+            .collect();
+        let vm = shell.von_mises(&u).unwrap();
+        for v in &vm {
+            assert!((v - 5.25e6).abs() < 1e-9 * 5.25e6, "{v}");
+        }
+        let lumped = shell.lump(&vm);
+        assert!(lumped.iter().all(|v| (v - 5.25e6).abs() < 1e-9 * 5.25e6));
     }
 
     #[test]
