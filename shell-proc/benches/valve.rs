@@ -13,7 +13,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use protocol::message::GenAlpha;
 use shell_proc::kinematics::Section;
 use shell_proc::material::Material;
-use shell_proc::shell::{Loads, Shell, predict};
+use shell_proc::shell::{Loads, Shell, State, predict};
 use shell_proc::valve::ValveGeometry;
 use shell_proc::verify::{VALVE_CONTACT, valve_closure};
 
@@ -46,16 +46,33 @@ fn pressure(shell: &Shell, mmhg: f64) -> Loads {
 
 fn newton(c: &mut Criterion) {
     let (nu, nv) = (21, 29);
-    let t0 = std::time::Instant::now();
-    let closed = valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT).unwrap();
-    println!(
-        "closed state at 21 × 29 per leaflet: CA {:.4} cm², {} steps, {:.2} Newton/step, {:.1} s",
-        closed.ca,
-        closed.steps,
-        closed.newton_per_step,
-        t0.elapsed().as_secs_f64()
-    );
+    // The closed state (quasi-static closure, ~7 min) is cached under target/.
+    let cache =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/valve-closed-21x29.bin");
     let mut shell = valve(nu, nv);
+    let cached: Option<State> = std::fs::read(&cache)
+        .ok()
+        .and_then(|b| bincode::serde::decode_from_slice(&b, bincode::config::standard()).ok())
+        .map(|(s, _)| s)
+        .filter(|s: &State| s.u.len() == 3 * shell.num_nodes());
+    let state = match cached {
+        Some(s) => s,
+        None => {
+            let t0 = std::time::Instant::now();
+            let closed = valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT).unwrap();
+            println!(
+                "closed state at 21 × 29 per leaflet: CA {:.4} cm², {} steps, {:.2} Newton/step, {:.1} s",
+                closed.ca,
+                closed.steps,
+                closed.newton_per_step,
+                t0.elapsed().as_secs_f64()
+            );
+            let bytes =
+                bincode::serde::encode_to_vec(&closed.state, bincode::config::standard()).unwrap();
+            let _ = std::fs::write(&cache, bytes);
+            closed.state
+        }
+    };
     println!(
         "valve: {} elements, {} unknowns",
         shell.num_elements(),
@@ -64,7 +81,7 @@ fn newton(c: &mut Criterion) {
     let loads = pressure(&shell, 80.0);
     let alpha = GenAlpha::from_rho_inf(0.5);
     let dt = 1e-4;
-    let prev = closed.state.clone();
+    let prev = state;
     let mut next = predict(&prev, dt, alpha);
     shell
         .step_iteration(&prev, &mut next, dt, alpha, &loads)

@@ -21,6 +21,7 @@ use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use iga::assembly::{SparseMatrix, apply_dirichlet, pattern_from_lists};
+use iga::krylov::{Gmres, GmresParams, Preconditioner};
 use iga::multipatch::Face;
 use iga::quadrature::GaussLegendre;
 use iga::solve::SparseLu;
@@ -308,6 +309,24 @@ pub struct Shell {
     timing: Timing,
     /// Leaflet–wall penalty points: (quadrature point, β).
     wall_qps: Vec<(usize, f64)>,
+    /// `lu` holds a numeric factor of an earlier tangent of the current pattern.
+    factored: bool,
+    /// The last GMRES was slow: factor at the next solve.
+    refactor: bool,
+}
+
+/// GMRES iterations with a stale factor beyond which the next solve refactors.
+const REFACTOR_AFTER: usize = 10;
+
+/// The LU factor of an earlier tangent as a preconditioner.
+struct LuPre<'a>(&'a SparseLu);
+
+impl Preconditioner for LuPre<'_> {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        z.copy_from_slice(r);
+        self.0.solve_in_place(z);
+        iga::clear_upper_simd_state();
+    }
 }
 
 /// Seconds spent so far, by part (see [`Shell::timing`]).
@@ -604,6 +623,8 @@ impl Shell {
             contact_maps: HashMap::new(),
             timing: Timing::default(),
             wall_qps: Vec::new(),
+            factored: false,
+            refactor: false,
             patches,
             offsets,
             num_nodes,
@@ -1014,6 +1035,7 @@ impl Shell {
         self.pattern = pattern;
         self.contact_maps.clear();
         self.lu = None;
+        self.factored = false;
         self.assemble_mass();
     }
 
@@ -1060,7 +1082,14 @@ impl Shell {
             }
         }
         let mut psi = 0.0;
-        let mut blocks: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
+        // Per element pair (e_A, e_B): for each of its A points the sum of H over the pair's
+        // partners (the AA block is R_A R_Aᵀ ⊗ ΣH) and −Σ R_B ⊗ H (the AB block is R_A ⊗ that);
+        // for each B point ΣH (the BB block). One outer product per point instead of per pair.
+        struct Group {
+            a: BTreeMap<usize, ([[f64; 3]; 3], Vec<[[f64; 3]; 3]>)>,
+            b: BTreeMap<usize, [[f64; 3]; 3]>,
+        }
+        let mut groups: BTreeMap<(usize, usize), Group> = BTreeMap::new();
         for p in &self.pairs.clone() {
             let (qa, qb) = (&self.qps[p.a], &self.qps[p.b]);
             let ww = qa.w * qa.reference.area * qb.w * qb.reference.area;
@@ -1079,29 +1108,77 @@ impl Shell {
                 }
             }
             if tangent {
-                // Summed per element pair, scattered once per pair of elements below.
-                let key = (self.qp_elem[p.a], self.qp_elem[p.b]);
-                let w: Vec<f64> = qa.basis[0]
-                    .iter()
-                    .copied()
-                    .chain(qb.basis[0].iter().map(|v| -v))
-                    .collect();
-                let nb = w.len();
-                let n = 3 * nb;
-                let ke = blocks.entry(key).or_insert_with(|| vec![0.0; n * n]);
-                for a in 0..nb {
-                    for b in 0..nb {
-                        let s = w[a] * w[b];
+                let g = groups
+                    .entry((self.qp_elem[p.a], self.qp_elem[p.b]))
+                    .or_insert_with(|| Group {
+                        a: BTreeMap::new(),
+                        b: BTreeMap::new(),
+                    });
+                let nbb = qb.basis[0].len();
+                let ga =
+                    g.a.entry(p.a)
+                        .or_insert_with(|| ([[0.0; 3]; 3], vec![[[0.0; 3]; 3]; nbb]));
+                for i in 0..3 {
+                    for j in 0..3 {
+                        ga.0[i][j] += h[i][j];
+                    }
+                }
+                for (k, rb) in qb.basis[0].iter().enumerate() {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            ga.1[k][i][j] -= rb * h[i][j];
+                        }
+                    }
+                }
+                let gb = g.b.entry(p.b).or_insert([[0.0; 3]; 3]);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        gb[i][j] += h[i][j];
+                    }
+                }
+            }
+        }
+        for ((ea, eb), g) in groups {
+            let (na, nbn) = (self.elements[ea].nodes.len(), self.elements[eb].nodes.len());
+            let n = 3 * (na + nbn);
+            let mut ke = vec![0.0; n * n];
+            for (qa, (hsum, cross_b)) in &g.a {
+                let ra = &self.qps[*qa].basis[0];
+                for a in 0..na {
+                    for b in 0..na {
+                        let s = ra[a] * ra[b];
                         for i in 0..3 {
                             for j in 0..3 {
-                                ke[(3 * a + i) * n + 3 * b + j] += s * h[i][j];
+                                ke[(3 * a + i) * n + 3 * b + j] += s * hsum[i][j];
+                            }
+                        }
+                    }
+                    for (k, m) in cross_b.iter().enumerate() {
+                        let col = 3 * (na + k);
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                let v = ra[a] * m[i][j];
+                                ke[(3 * a + i) * n + col + j] += v;
+                                // H is symmetric: the BA block is the transpose.
+                                ke[(col + j) * n + 3 * a + i] += v;
                             }
                         }
                     }
                 }
             }
-        }
-        for ((ea, eb), ke) in blocks {
+            for (qb, hsum) in &g.b {
+                let rb = &self.qps[*qb].basis[0];
+                for a in 0..nbn {
+                    for b in 0..nbn {
+                        let s = rb[a] * rb[b];
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                ke[(3 * (na + a) + i) * n + 3 * (na + b) + j] += s * hsum[i][j];
+                            }
+                        }
+                    }
+                }
+            }
             let map = self.contact_maps.entry((ea, eb)).or_insert_with(|| {
                 let dofs: Vec<usize> = [
                     self.elements[ea].dofs.as_slice(),
@@ -1482,6 +1559,39 @@ impl Shell {
         }
     }
 
+    /// Solves K x = b in place (constraints applied to K and b). The LU factor of an earlier
+    /// tangent (same pattern) preconditions GMRES on this one — the Newton step stays that of
+    /// the current tangent, to 1e-10 — and is refreshed when GMRES needs more than
+    /// [`REFACTOR_AFTER`] iterations or fails; a new pattern (contact) is analysed anew.
+    fn linear_solve(&mut self, b: &mut [f64]) -> Result<(), ShellError> {
+        if let Some(lu) = self.lu.as_ref().filter(|_| self.factored && !self.refactor) {
+            let mut gmres = Gmres::new(GmresParams {
+                restart: 40,
+                rtol: 1e-10,
+                atol: 0.0,
+                max_iter: 40,
+            });
+            let mut x = vec![0.0; b.len()];
+            let res = gmres.solve(&self.k, &LuPre(lu), b, &mut x);
+            iga::clear_upper_simd_state();
+            if let Ok(info) = res {
+                self.refactor = info.iterations > REFACTOR_AFTER;
+                b.copy_from_slice(&x);
+                return Ok(());
+            }
+        }
+        if self.lu.is_none() {
+            self.lu = Some(SparseLu::analyze(&self.k)?);
+        }
+        let lu = self.lu.as_mut().expect("analyzed");
+        lu.factor(&self.k)?;
+        lu.solve_in_place(b);
+        iga::clear_upper_simd_state();
+        self.factored = true;
+        self.refactor = false;
+        Ok(())
+    }
+
     /// Static equilibrium with one displacement prescribed and the pressure as the unknown that
     /// holds it (displacement control, which passes limit points): `loads.pressure` is
     /// multiplied by the load factor `p` (updated), `dof` = (control point, component) is driven
@@ -1562,6 +1672,8 @@ impl Shell {
             lu.factor(&self.k)?;
             lu.solve_in_place(&mut a);
             lu.solve_in_place(&mut b);
+            iga::clear_upper_simd_state();
+            self.factored = true;
             let dp = (gap - a[k]) / b[k];
             let x: Vec<f64> = (0..n).map(|i| a[i] + dp * b[i]).collect();
             self.expand(&x, &mut du);
@@ -1764,12 +1876,7 @@ impl Shell {
             let mut rhs: Vec<f64> = r.iter().map(|x| -x).collect();
             let zeros = vec![0.0; self.fixed.len()];
             apply_dirichlet(&mut self.k, &mut rhs, &self.fixed, &zeros);
-            if self.lu.is_none() {
-                self.lu = Some(SparseLu::analyze(&self.k)?);
-            }
-            let lu = self.lu.as_mut().expect("analyzed");
-            lu.factor(&self.k)?;
-            lu.solve_in_place(&mut rhs);
+            self.linear_solve(&mut rhs)?;
             info.seconds.1 += t1.elapsed().as_secs_f64();
             self.timing.solve += t1.elapsed().as_secs_f64();
             self.expand(&rhs, &mut du_node);

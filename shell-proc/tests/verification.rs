@@ -62,7 +62,7 @@ fn contact_plates() {
     assert_check("contact-plates");
 }
 
-/// Three analytic leaflets close under 80 mmHg: each coapts, their CAs agree (6×8 per leaflet;
+/// Three analytic leaflets close under 80 mmHg: each coapts (6×8 per leaflet;
 /// the three-mesh convergence table is the full `shell-proc verify valve-closure`).
 #[test]
 fn valve_closure() {
