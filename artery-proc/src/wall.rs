@@ -1001,30 +1001,13 @@ pub struct PointEval {
 /// Same-velocity predictor: y_{n+1} = y_n + Δt v_n + Δt²(½ − β) a_n with v_{n+1} = v_n, as
 /// consistent with a_{n+1} = (γ − 1)/γ a_n (Chung–Hulbert).
 pub fn predict(prev: &State, dt: f64, alpha: GenAlpha) -> State {
-    let g = alpha.gamma;
-    let a: Vec<f64> = prev.a.iter().map(|a| (g - 1.0) / g * a).collect();
-    let b = alpha.beta;
-    let u = (0..prev.u.len())
-        .map(|i| prev.u[i] + dt * prev.v[i] + dt * dt * ((0.5 - b) * prev.a[i] + b * a[i]))
-        .collect();
-    State {
-        u,
-        v: prev.v.clone(),
-        a,
-    }
+    let (u, v, a) = alpha.predict(dt, &prev.u, &prev.v, &prev.a);
+    State { u, v, a }
 }
 
 /// a_{n+1}, v_{n+1} from y_{n+1} (Newmark relations).
 fn kinematics(prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) -> (Vec<f64>, Vec<f64>) {
-    let (b, g) = (alpha.beta, alpha.gamma);
-    let n = u.len();
-    let mut a = vec![0.0; n];
-    let mut v = vec![0.0; n];
-    for i in 0..n {
-        a[i] = (u[i] - prev.u[i] - dt * prev.v[i]) / (b * dt * dt) - (0.5 / b - 1.0) * prev.a[i];
-        v[i] = prev.v[i] + dt * ((1.0 - g) * prev.a[i] + g * a[i]);
-    }
-    (a, v)
+    alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u)
 }
 
 /// F = I + ∇_X y at quadrature point q.

@@ -101,7 +101,9 @@ pub struct Multipatch {
     num_global: usize,
 }
 
-fn find(parent: &mut [usize], mut i: usize) -> usize {
+/// The root of `i` in a union–find forest stored as parent links (with path halving): how
+/// coincident control points (and tied unknowns) merge into one index.
+pub fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {
         parent[i] = parent[parent[i]];
         i = parent[i];

@@ -63,6 +63,42 @@ impl GenAlpha {
             beta,
         }
     }
+
+    /// The same-velocity predictor of a second-order system from (uₙ, vₙ, aₙ): v = vₙ,
+    /// a = (γ − 1)/γ aₙ, u from the Newmark formula. Returns (u, v, a).
+    pub fn predict(
+        &self,
+        dt: f64,
+        u: &[f64],
+        v: &[f64],
+        a: &[f64],
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (b, g) = (self.beta, self.gamma);
+        let an: Vec<f64> = a.iter().map(|x| (g - 1.0) / g * x).collect();
+        let un = (0..u.len())
+            .map(|i| u[i] + dt * v[i] + dt * dt * ((0.5 - b) * a[i] + b * an[i]))
+            .collect();
+        (un, v.to_vec(), an)
+    }
+
+    /// Newmark: aₙ₊₁ and vₙ₊₁ from uₙ₊₁ and the previous (uₙ, vₙ, aₙ). Returns (a, v).
+    pub fn newmark(
+        &self,
+        dt: f64,
+        u0: &[f64],
+        v0: &[f64],
+        a0: &[f64],
+        u1: &[f64],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let (b, g) = (self.beta, self.gamma);
+        let mut a = vec![0.0; u1.len()];
+        let mut v = vec![0.0; u1.len()];
+        for i in 0..u1.len() {
+            a[i] = (u1[i] - u0[i] - dt * v0[i]) / (b * dt * dt) - (0.5 / b - 1.0) * a0[i];
+            v[i] = v0[i] + dt * ((1.0 - g) * a0[i] + g * a[i]);
+        }
+        (a, v)
+    }
 }
 
 /// One time step (one coupling window) as every process sees it.

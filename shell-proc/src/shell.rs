@@ -22,7 +22,7 @@ use std::sync::Arc;
 use faer::sparse::SymbolicSparseColMat;
 use iga::assembly::{SparseMatrix, apply_dirichlet, pattern_from_lists};
 use iga::krylov::{Gmres, GmresParams, Preconditioner};
-use iga::multipatch::Face;
+use iga::multipatch::{Face, find};
 use iga::quadrature::GaussLegendre;
 use iga::solve::SparseLu;
 use iga::surface::{NurbsSurface, SurfaceBasis};
@@ -219,25 +219,13 @@ impl State {
 
 /// The same-velocity predictor: v = vₙ, a = (γ − 1)/γ aₙ, u from the Newmark formula.
 pub fn predict(prev: &State, dt: f64, alpha: GenAlpha) -> State {
-    let (b, g) = (alpha.beta, alpha.gamma);
-    let v = prev.v.clone();
-    let a: Vec<f64> = prev.a.iter().map(|a| a * (g - 1.0) / g).collect();
-    let u = (0..prev.u.len())
-        .map(|i| prev.u[i] + dt * v[i] + dt * dt * ((0.5 - b) * prev.a[i] + b * a[i]))
-        .collect();
+    let (u, v, a) = alpha.predict(dt, &prev.u, &prev.v, &prev.a);
     State { u, v, a }
 }
 
 /// Newmark: acceleration and velocity at n+1 from the displacement.
 fn newmark(prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) -> (Vec<f64>, Vec<f64>) {
-    let (b, g) = (alpha.beta, alpha.gamma);
-    let mut a = vec![0.0; u.len()];
-    let mut v = vec![0.0; u.len()];
-    for i in 0..u.len() {
-        a[i] = (u[i] - prev.u[i] - dt * prev.v[i]) / (b * dt * dt) - (0.5 / b - 1.0) * prev.a[i];
-        v[i] = prev.v[i] + dt * ((1.0 - g) * prev.a[i] + g * a[i]);
-    }
-    (a, v)
+    alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u)
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -338,14 +326,6 @@ pub struct Timing {
     pub contact: f64,
     /// Factorizations and solves.
     pub solve: f64,
-}
-
-fn find(parent: &mut [usize], mut i: usize) -> usize {
-    while parent[i] != i {
-        parent[i] = parent[parent[i]];
-        i = parent[i];
-    }
-    i
 }
 
 impl Shell {
@@ -1085,9 +1065,12 @@ impl Shell {
         // Per element pair (e_A, e_B): for each of its A points the sum of H over the pair's
         // partners (the AA block is R_A R_Aᵀ ⊗ ΣH) and −Σ R_B ⊗ H (the AB block is R_A ⊗ that);
         // for each B point ΣH (the BB block). One outer product per point instead of per pair.
+        type M3 = [[f64; 3]; 3];
         struct Group {
-            a: BTreeMap<usize, ([[f64; 3]; 3], Vec<[[f64; 3]; 3]>)>,
-            b: BTreeMap<usize, [[f64; 3]; 3]>,
+            /// A point → (Σ H, −Σ R_B ⊗ H per node of e_B).
+            a: BTreeMap<usize, (M3, Vec<M3>)>,
+            /// B point → Σ H.
+            b: BTreeMap<usize, M3>,
         }
         let mut groups: BTreeMap<(usize, usize), Group> = BTreeMap::new();
         for p in &self.pairs.clone() {

@@ -161,3 +161,28 @@ pub fn chain_energy_drift(summary: &serde_json::Value) -> f64 {
         .map(|x| (x - e[0]).abs() / e[0])
         .fold(0.0, f64::max)
 }
+
+/// Writes `text` as `dir/case.toml` and runs `valsalva CMD` on it (`run` writes to
+/// `dir/out`, quietly).
+pub fn run_case(dir: &Path, text: &str, cmd: &str) -> std::process::Output {
+    let case = dir.join("case.toml");
+    std::fs::write(&case, text).expect("case file");
+    let mut c = valsalva();
+    c.arg(cmd).arg(&case);
+    if cmd == "run" {
+        c.arg("--out").arg(dir.join("out")).arg("--quiet");
+    }
+    c.output().expect("valsalva")
+}
+
+/// The last recorded value of component 0 of `participant`'s field `field` in a run's
+/// `interface.h5` (the row-major dataset's final entry for a scalar field).
+pub fn last_field_value(out: &Path, participant: &str, field: &str) -> f64 {
+    let f = hdf5::File::open(out.join("interface.h5")).expect("interface.h5");
+    let v: Vec<f64> = f
+        .dataset(&format!("/fields/{participant}/{field}/values"))
+        .expect("the field")
+        .read_raw()
+        .expect("values");
+    *v.last().expect("a recorded step")
+}

@@ -20,15 +20,19 @@ fn prescribed_pressure_inflates_the_artery_to_the_static_solution() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let f = hdf5::File::open(out.join("interface.h5")).unwrap();
-    let v: Vec<f64> = f
-        .dataset("/fields/artery/lumen_stretch/values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
-    let computed = *v.last().unwrap();
+    let computed = last_lumen_stretch(&out);
+    let reference = static_stretch(100.0 * 1333.22);
+    assert!(
+        ((computed - reference) / (reference - 1.0)).abs() < 1e-3,
+        "lumen stretch {computed} vs ODE {reference}"
+    );
+    assert!(out.join("artery.xdmf").is_file() && out.join("artery.h5").is_file());
+}
+
+/// The static lumen stretch of the pressurized-tube case under `p` (E = 1e7, ν = 0.45, a = 1,
+/// b = 1.25, plane strain): the radial equilibrium ODE inverted by bisection.
+fn static_stretch(p: f64) -> f64 {
     let m = NeoHookean::from_young_poisson(1e7, 0.45).unwrap();
-    let p = 100.0 * 1333.22;
     let (mut lo, mut hi) = (1.0, 1.5);
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
@@ -38,23 +42,12 @@ fn prescribed_pressure_inflates_the_artery_to_the_static_solution() {
             hi = mid;
         }
     }
-    let reference = 0.5 * (lo + hi);
-    assert!(
-        ((computed - reference) / (reference - 1.0)).abs() < 1e-3,
-        "lumen stretch {computed} vs ODE {reference}"
-    );
-    assert!(out.join("artery.xdmf").is_file() && out.join("artery.h5").is_file());
+    0.5 * (lo + hi)
 }
 
-fn run_case(dir: &std::path::Path, text: &str, cmd: &str) -> std::process::Output {
-    let case = dir.join("case.toml");
-    std::fs::write(&case, text).unwrap();
-    let mut c = valsalva();
-    c.arg(cmd).arg(&case);
-    if cmd == "run" {
-        c.arg("--out").arg(dir.join("out")).arg("--quiet");
-    }
-    c.output().unwrap()
+/// The artery's last `lumen_stretch` in a run's `interface.h5`.
+fn last_lumen_stretch(out: &std::path::Path) -> f64 {
+    last_field_value(out, "artery", "lumen_stretch")
 }
 
 /// `valsalva check` asks `artery-proc check` and refuses bad wall parameters with the field
@@ -130,25 +123,8 @@ fn wall_mesh_from_a_geometry_file_inflates_like_the_built_in_tube() {
     assert_ne!(text, good);
     let o = run_case(&dir, &text, "run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let f = hdf5::File::open(dir.join("out/interface.h5")).unwrap();
-    let v: Vec<f64> = f
-        .dataset("/fields/artery/lumen_stretch/values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
-    let computed = *v.last().unwrap();
-    let m = NeoHookean::from_young_poisson(1e7, 0.45).unwrap();
-    let p = 100.0 * 1333.22;
-    let (mut lo, mut hi) = (1.0, 1.5);
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if inflation_pressure(&m, 1.0, 1.25, mid, 2000) < p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let reference = 0.5 * (lo + hi);
+    let computed = last_lumen_stretch(&dir.join("out"));
+    let reference = static_stretch(100.0 * 1333.22);
     assert!(
         ((computed - reference) / (reference - 1.0)).abs() < 1e-3,
         "lumen stretch {computed} vs ODE {reference}"
@@ -170,13 +146,7 @@ fn final_stretch(dir: &std::path::Path, text: &str) -> f64 {
     let _ = std::fs::remove_dir_all(dir.join("out"));
     let o = run_case(dir, text, "run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let f = hdf5::File::open(dir.join("out/interface.h5")).unwrap();
-    let v: Vec<f64> = f
-        .dataset("/fields/artery/lumen_stretch/values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
-    *v.last().unwrap()
+    last_lumen_stretch(&dir.join("out"))
 }
 
 fn prestress(dir: &std::path::Path, text: &str, load: &[&str]) -> String {

@@ -2,17 +2,6 @@
 
 use valsalva_tests::*;
 
-fn run_case(dir: &std::path::Path, text: &str, cmd: &str) -> std::process::Output {
-    let case = dir.join("case.toml");
-    std::fs::write(&case, text).unwrap();
-    let mut c = valsalva();
-    c.arg(cmd).arg(&case);
-    if cmd == "run" {
-        c.arg("--out").arg(dir.join("out")).arg("--quiet");
-    }
-    c.output().unwrap()
-}
-
 /// `cases/shell/balloon.toml`: an eighth of a neo-Hookean balloon under 4000 dyn/cm²
 /// (prescribed ramp, damped): the equator settles at the static stretch of
 /// p = 2(t/R)μ(λ⁻¹ − λ⁻⁷) (inverted here by bisection on the stable branch) within 1e-4.
@@ -211,13 +200,8 @@ relative = 1e-8
     );
     let o = run_case(&dir, &text, "run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ua = (last_field_value(&dir.join("out"), "artery", "lumen_stretch") - 1.0) * 1.0;
     let f = hdf5::File::open(dir.join("out/interface.h5")).unwrap();
-    let stretch: Vec<f64> = f
-        .dataset("/fields/artery/lumen_stretch/values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
-    let ua = (stretch.last().unwrap() - 1.0) * 1.0;
     let s = summary(&dir.join("out"));
     let last = |k: &str| {
         s["series"][k]
