@@ -1,14 +1,26 @@
+//! The analytic valve's damped quasi-static closure with every knob on the command line, for
+//! studies of the coaptation area (`shell_proc::verify::valve_closure`):
+//!
+//! ```text
+//! cargo run --release -p shell-proc --example closure -- NU NV RAMP T_END DT DAMPING R_C K_C MMHG
+//! cargo run --release -p shell-proc --example closure -- 12 16 0.01 0.03 2e-4 2e4 0.05 1e11 80
+//! ```
 fn main() {
+    let usage = "usage: closure NU NV RAMP T_END DT DAMPING R_C K_C MMHG";
     let a: Vec<f64> = std::env::args()
         .skip(1)
-        .map(|x| x.parse().unwrap())
+        .map(|x| {
+            x.parse()
+                .unwrap_or_else(|_| panic!("`{x}` is not a number\n{usage}"))
+        })
         .collect();
-    let c = shell_proc::contact::ContactParams {
+    assert_eq!(a.len(), 9, "{usage}");
+    let contact = shell_proc::contact::ContactParams {
         radius: a[6],
         stiffness: a[7],
         exclude: 0.1,
     };
-    let r = shell_proc::verify::valve_closure(
+    match shell_proc::verify::valve_closure(
         a[0] as usize,
         a[1] as usize,
         a[8],
@@ -16,7 +28,22 @@ fn main() {
         a[3],
         a[4],
         a[5],
-        c,
-    );
-    println!("{r:?}");
+        contact,
+    ) {
+        Ok(c) => println!(
+            "CA {:.4} cm² (leaflets {:?}), max |u| {:.4} cm, {} steps, {:.2} Newton/step, {} retried, {:.1} s, kinetic ratio {:.1e}",
+            c.ca,
+            c.ca_leaflets,
+            c.max_displacement,
+            c.steps,
+            c.newton_per_step,
+            c.retried,
+            c.seconds,
+            c.kinetic_ratio
+        ),
+        Err(e) => {
+            eprintln!("closure: {e}");
+            std::process::exit(1);
+        }
+    }
 }
