@@ -236,3 +236,37 @@ relative = 1e-8
         "resultant {total:?} of {scale}"
     );
 }
+
+/// A balloon driven far past its limit pressure (20,000 against 5,237 dyn/cm²) bursts: Newton
+/// fails, and the run stops with an error naming the shell, the step and the residual history,
+/// exit status 1, the steps done so far kept in summary.json, and no process left behind.
+#[test]
+fn a_bursting_balloon_stops_with_the_newton_history_and_keeps_its_results() {
+    let dir = scratch("shell-burst");
+    let text = std::fs::read_to_string(repo().join("cases/shell/balloon.toml"))
+        .unwrap()
+        .replace(
+            "table = [[0.0, 0.0], [0.05, -4000.0]]",
+            "table = [[0.0, 0.0], [0.02, -20000.0]]",
+        );
+    assert!(text.contains("-20000.0"));
+    let o = run_case(&dir, &text, "run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    for e in [
+        "participant `balloon`",
+        "step",
+        "Newton failed",
+        "residual history",
+    ] {
+        assert!(err.contains(e), "`{e}` missing from: {err}");
+    }
+    let s = summary(&dir.join("out"));
+    let done = s["steps"].as_u64().unwrap();
+    assert!(done > 0 && done < 500, "{done} steps");
+    assert!(dir.join("out/shell.xdmf").is_file());
+    assert!(
+        children_of(std::process::id()).is_empty(),
+        "a participant outlived the run"
+    );
+}
