@@ -149,10 +149,7 @@ impl<const D: usize> NurbsCurve<D> {
             .expect("raising every multiplicity keeps the vector valid");
         let q = p + 1;
         let n = kv.num_basis();
-        let nk = kv.knots();
-        let greville: Vec<f64> = (0..n)
-            .map(|i| nk[i + 1..=i + q].iter().sum::<f64>() / q as f64)
-            .collect();
+        let greville = kv.greville();
         // Collocation matrix of the new basis and the homogeneous curve at the abscissae.
         let mut a = faer::Mat::<f64>::zeros(n, n);
         let mut rhs = faer::Mat::<f64>::zeros(n, D + 1);

@@ -202,6 +202,20 @@ impl KnotVector {
         self.degree
     }
 
+    /// The Greville abscissae ξᵢ = (t_{i+1} + … + t_{i+p})/p, one per basis function (the
+    /// nodes at which interpolation with this basis is well posed).
+    pub fn greville(&self) -> Vec<f64> {
+        let p = self.degree;
+        if p == 0 {
+            return (0..self.num_basis())
+                .map(|i| 0.5 * (self.knots[i] + self.knots[i + 1]))
+                .collect();
+        }
+        (0..self.num_basis())
+            .map(|i| self.knots[i + 1..=i + p].iter().sum::<f64>() / p as f64)
+            .collect()
+    }
+
     /// The knots.
     pub fn knots(&self) -> &[f64] {
         &self.knots

@@ -93,6 +93,71 @@ impl<const D: usize> NurbsSurface<D> {
         Self::new(a.knots().clone(), b.knots().clone(), pts, ws)
     }
 
+    /// The polynomial (unit-weight) B-spline surface over `ku` × `kv` that interpolates `f` at
+    /// the tensor grid of Greville abscissae: control points P = B_u⁻¹ F B_vᵀ⁻¹ with B the
+    /// collocation matrices (LU with partial pivoting, well posed at Greville nodes). Exact for
+    /// any f in the spline space (e.g. polynomials up to the degrees).
+    ///
+    /// # Errors
+    /// [`IgaError::Format`] if a collocation matrix is singular (non-finite control points).
+    pub fn interpolate(
+        ku: KnotVector,
+        kv: KnotVector,
+        f: impl Fn(f64, f64) -> [f64; D],
+    ) -> Result<Self, IgaError> {
+        use faer::linalg::solvers::Solve;
+        let (gu, gv) = (ku.greville(), kv.greville());
+        let (nu, nv) = (gu.len(), gv.len());
+        let collocation = |k: &KnotVector, g: &[f64]| {
+            let n = g.len();
+            let mut a = faer::Mat::<f64>::zeros(n, n);
+            let mut e = BasisEval::new(k, 0);
+            let p = k.degree();
+            for (row, &t) in g.iter().enumerate() {
+                let s = e.eval(k, t);
+                for (r, v) in e.derivative(0).iter().enumerate() {
+                    a[(row, s - p + r)] = *v;
+                }
+            }
+            a
+        };
+        let (bu, bv) = (collocation(&ku, &gu), collocation(&kv, &gv));
+        // Solve in u for every (v-node, component), then in v.
+        let mut rhs = faer::Mat::<f64>::zeros(nu, nv * D);
+        for (j, &v) in gv.iter().enumerate() {
+            for (i, &u) in gu.iter().enumerate() {
+                let x = f(u, v);
+                for d in 0..D {
+                    rhs[(i, j * D + d)] = x[d];
+                }
+            }
+        }
+        let c = bu.partial_piv_lu().solve(&rhs);
+        let mut rhs2 = faer::Mat::<f64>::zeros(nv, nu * D);
+        for j in 0..nv {
+            for i in 0..nu {
+                for d in 0..D {
+                    rhs2[(j, i * D + d)] = c[(i, j * D + d)];
+                }
+            }
+        }
+        let q = bv.partial_piv_lu().solve(&rhs2);
+        let mut points = vec![[0.0; D]; nu * nv];
+        for j in 0..nv {
+            for i in 0..nu {
+                points[i + nu * j] = std::array::from_fn(|d| q[(j, i * D + d)]);
+            }
+        }
+        crate::clear_upper_simd_state();
+        if let Some(k) = points.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+            return Err(IgaError::Format {
+                what: "surface interpolation".into(),
+                detail: format!("control point {k} is not finite (singular collocation)"),
+            });
+        }
+        Self::new(ku, kv, points, vec![1.0; nu * nv])
+    }
+
     /// The knot vectors in u and v.
     pub fn knot_vectors(&self) -> (&KnotVector, &KnotVector) {
         (&self.ku, &self.kv)
@@ -419,6 +484,44 @@ mod tests {
             worst = worst.max(((x * x + y * y + z * z).sqrt() - 2.5).abs());
         }
         assert!(worst < 1e-13 * 2.5, "radius error {worst}");
+    }
+
+    #[test]
+    fn interpolation_reproduces_the_spline_space_and_hits_the_nodes() {
+        // A bicubic polynomial lies in the cubic spline space: reproduced to round-off.
+        let f = |u: f64, v: f64| {
+            [
+                u * u * u - 2.0 * u * v + 0.5,
+                v * v * v + u * v * v,
+                3.0 * u * u * v - v,
+            ]
+        };
+        let (ku, kv) = (KnotVector::uniform(3, 5), KnotVector::uniform(3, 4));
+        let s = NurbsSurface::<3>::interpolate(ku, kv, f).unwrap();
+        let mut e = s.workspace(0);
+        let mut worst: f64 = 0.0;
+        for (u, v) in samples().take(300) {
+            let x = s.point_with(u, v, &mut e);
+            let y = f(u, v);
+            for d in 0..3 {
+                worst = worst.max((x[d] - y[d]).abs());
+            }
+        }
+        assert!(worst < 1e-12, "bicubic reproduced to {worst}");
+        // A transcendental function: matched exactly at the Greville nodes only.
+        let g = |u: f64, v: f64| [(3.0 * u).sin(), (2.0 * v).cos() * u, (u + v).exp()];
+        let (ku, kv) = (KnotVector::uniform(3, 6), KnotVector::uniform(2, 3));
+        let (gu, gv) = (ku.greville(), kv.greville());
+        let s = NurbsSurface::<3>::interpolate(ku, kv, g).unwrap();
+        let mut e = s.workspace(0);
+        for &v in &gv {
+            for &u in &gu {
+                let (x, y) = (s.point_with(u, v, &mut e), g(u, v));
+                for d in 0..3 {
+                    assert!((x[d] - y[d]).abs() < 1e-12, "node ({u}, {v})");
+                }
+            }
+        }
     }
 
     #[test]

@@ -78,13 +78,7 @@ impl ValveGeometry {
     /// The three cubic leaflets with `nu` × `nv` elements (across × attachment-to-free-edge).
     pub fn leaflets(&self, nu: usize, nv: usize) -> Vec<Patch> {
         let (ku, kv) = (KnotVector::uniform(3, nu), KnotVector::uniform(3, nv));
-        let greville = |k: &KnotVector| -> Vec<f64> {
-            let t = k.knots();
-            (0..k.num_basis())
-                .map(|i| (t[i + 1] + t[i + 2] + t[i + 3]) / 3.0)
-                .collect()
-        };
-        let (gu, gv) = (greville(&ku), greville(&kv));
+        let (gu, gv) = (ku.greville(), kv.greville());
         (0..3)
             .map(|k| {
                 let mut pts = Vec::new();
