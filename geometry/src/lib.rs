@@ -5,6 +5,7 @@
 //! quadratic NURBS lumen surface, and the nine key points the parametric leaflets attach to.
 #![deny(missing_docs)]
 
+pub mod leaflets;
 pub mod root;
 
 /// Errors of the geometry pipeline; each names the parameter or entity at fault.
