@@ -160,6 +160,89 @@ impl LeafletCurves {
     }
 }
 
+/// The leaflet surface of leaflet k: a Gordon surface through its five curves, interpolated by
+/// a cubic B-spline with `nu` × `nv` elements (s across from commissure k to k + 1, t from the
+/// attachment to the free edge).
+///
+/// The curves: at t = 0 the sinus attachment (on the root surface, from the bottom of
+/// commissure line k through the sinus bottom p₄ to the bottom of line k + 1); at t = 1 the free
+/// edge; at s = 0 and s = 1 the commissure lines (on the root surface, bottom to top); at s = ½
+/// the belly curve (p₄ to p_m). With Lagrange weights φᵢ(s) at s = 0, ½, 1 and ψ₀ = 1 − t,
+/// ψ₁ = t, S = Σᵢ φᵢ Cᵢ(t) + Σⱼ ψⱼ Dⱼ(s) − Σᵢⱼ φᵢ ψⱼ Cᵢ(tⱼ) (the curves meet at the nine
+/// corners by construction).
+///
+/// # Errors
+/// As [`leaflet_curves`]; fewer than 2 elements a direction.
+pub fn leaflet_surface(
+    root: &crate::root::Root,
+    lumen: &iga::surface::NurbsSurface<3>,
+    keys: &KeyPoints,
+    k: usize,
+    d: &Design,
+    nu: usize,
+    nv: usize,
+) -> Result<(LeafletCurves, iga::surface::NurbsSurface<3>), GeometryError> {
+    if nu < 2 || nv < 2 {
+        return Err(GeometryError::param(
+            "leaflet elements",
+            format!("need ≥ 2 × 2, got {nu} × {nv}"),
+        ));
+    }
+    let c = leaflet_curves(keys, k, d)?;
+    let uc0 = keys.commissure_bottoms[k % 3].uv;
+    let uc1 = keys.commissure_bottoms[(k + 1) % 3].uv;
+    let top_v = keys.commissure_tops[k % 3].uv[1];
+    let bottom_v = keys.sinus_bottoms[k % 3].uv[1];
+    // u across the sinus, unwrapped so that it increases from commissure k to k + 1.
+    let (u0, mut u1) = (uc0[0], uc1[0]);
+    if u1 < u0 {
+        u1 += 1.0;
+    }
+    let _ = root;
+    let on_root = |u: f64, v: f64| lumen.point_with(u.rem_euclid(1.0), v, &mut lumen.workspace(0));
+    let lines = |s: f64, t: f64, on: &dyn Fn(f64, f64) -> V3| -> V3 {
+        let u = if s < 0.5 { u0 } else { u1 };
+        on(u, uc0[1] + t * (top_v - uc0[1]))
+    };
+    let gordon = |s: f64, t: f64, on: &dyn Fn(f64, f64) -> V3| -> V3 {
+        let c0 = lines(0.0, t, on);
+        let c2 = lines(1.0, t, on);
+        let c1 = c.belly.point(1.0 - t);
+        let a = on(
+            u0 + s * (u1 - u0),
+            bottom_v + (uc0[1] - bottom_v) * (2.0 * s - 1.0).powi(2),
+        );
+        let f = c.free_edge.point(s);
+        let phi = [
+            2.0 * (s - 0.5) * (s - 1.0),
+            -4.0 * s * (s - 1.0),
+            2.0 * s * (s - 0.5),
+        ];
+        let psi = [1.0 - t, t];
+        let corners = [
+            [lines(0.0, 0.0, on), lines(0.0, 1.0, on)],
+            [c.belly.point(1.0), c.belly.point(0.0)],
+            [lines(1.0, 0.0, on), lines(1.0, 1.0, on)],
+        ];
+        std::array::from_fn(|q| {
+            let mut x =
+                phi[0] * c0[q] + phi[1] * c1[q] + phi[2] * c2[q] + psi[0] * a[q] + psi[1] * f[q];
+            for i in 0..3 {
+                for j in 0..2 {
+                    x -= phi[i] * psi[j] * corners[i][j][q];
+                }
+            }
+            x
+        })
+    };
+    let surface = iga::surface::NurbsSurface::interpolate(
+        KnotVector::uniform(3, nu),
+        KnotVector::uniform(3, nv),
+        |s, t| gordon(s, t, &on_root),
+    )?;
+    Ok((c, surface))
+}
+
 /// Arc length of a quadratic Bézier curve (Gauss, 64 points): x′(t) = 2(1 − t)(P₁ − P₀) + 2t(P₂ − P₁).
 fn arc_length(c: &NurbsCurve<3>) -> f64 {
     let p = c.points();
@@ -210,6 +293,58 @@ mod tests {
             let (m, q) = (c.belly.point(0.0), c.belly.point(1.0));
             assert!(dot(&sub(&m, &c.pm), &sub(&m, &c.pm)).sqrt() < 1e-12);
             assert!(dot(&sub(&q, &c.p[3]), &sub(&q, &c.p[3])).sqrt() < 1e-12);
+        }
+    }
+
+    /// The leaflet surface at x*: its free edge ends at p₁ and p₂ exactly, its attachment and
+    /// commissure edges lie on the root (within the interpolation error), its free edge and
+    /// belly follow their curves, and no point leaves the lumen.
+    #[test]
+    fn leaflet_surface_interpolates_its_curves_inside_the_lumen() {
+        let root = Root::new(RootParams::default()).unwrap();
+        let lumen = root.lumen_surface(36, 30).unwrap();
+        let keys = root.key_points(&lumen);
+        for k in 0..3 {
+            let (c, s) = leaflet_surface(&root, &lumen, &keys, k, &Design::PAPER, 21, 29).unwrap();
+            let mut e = s.workspace(0);
+            let d = |a: &V3, b: &V3| dot(&sub(a, b), &sub(a, b)).sqrt();
+            assert!(d(&s.point_with(0.0, 1.0, &mut e), &c.p[0]) < 1e-12);
+            assert!(d(&s.point_with(1.0, 1.0, &mut e), &c.p[1]) < 1e-12);
+            let (mut on_edge, mut on_curves, mut outside) = (0.0f64, 0.0f64, 0.0f64);
+            for i in 0..=100 {
+                let t = i as f64 / 100.0;
+                for x in [
+                    s.point_with(t, 0.0, &mut e),
+                    s.point_with(0.0, t, &mut e),
+                    s.point_with(1.0, t, &mut e),
+                ] {
+                    let th = x[1].atan2(x[0]);
+                    on_edge = on_edge.max((x[0].hypot(x[1]) - root.radius(th, x[2])).abs());
+                }
+                on_curves = on_curves.max(d(&s.point_with(t, 1.0, &mut e), &c.free_edge.point(t)));
+                on_curves =
+                    on_curves.max(d(&s.point_with(0.5, t, &mut e), &c.belly.point(1.0 - t)));
+                for j in 0..=20 {
+                    let x = s.point_with(t, j as f64 / 20.0, &mut e);
+                    let th = x[1].atan2(x[0]);
+                    outside = outside.max(x[0].hypot(x[1]) - root.radius(th, x[2]));
+                }
+            }
+            eprintln!(
+                "leaflet {k}: attachment {on_edge:.2e} cm off the root, {on_curves:.2e} off its curves, {outside:.2e} outside"
+            );
+            assert!(
+                on_edge < 5e-3,
+                "leaflet {k}: attachment {on_edge} cm off the root"
+            );
+            assert!(
+                on_curves < 1e-3,
+                "leaflet {k}: {on_curves} cm off its curves"
+            );
+            assert!(
+                outside < 5e-3,
+                "leaflet {k}: {outside} cm outside the lumen"
+            );
         }
     }
 
