@@ -341,6 +341,13 @@ mod tests {
                 on_curves < 1e-3,
                 "leaflet {k}: {on_curves} cm off its curves"
             );
+            let (area, (kmin, kmax)) = crate::metrics::area_and_curvature(&s, 4);
+            let h = keys.commissure_tops[k % 3].x[2] - keys.sinus_bottoms[k % 3].x[2];
+            eprintln!(
+                "leaflet {k} at x*: area {area:.4} cm², height {h:.4} cm, free edge {:.4} cm, belly sagitta {:.4} cm, Gaussian curvature [{kmin:.3}, {kmax:.3}] 1/cm²",
+                c.free_edge_length(),
+                c.belly_depth()
+            );
             assert!(
                 outside < 5e-3,
                 "leaflet {k}: {outside} cm outside the lumen"

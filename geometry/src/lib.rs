@@ -6,6 +6,7 @@
 #![deny(missing_docs)]
 
 pub mod leaflets;
+pub mod metrics;
 pub mod root;
 
 /// Errors of the geometry pipeline; each names the parameter or entity at fault.
