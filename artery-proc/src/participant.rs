@@ -79,7 +79,7 @@ pub struct Params {
     /// S₀ file (relative to the case directory).
     pub prestress: Option<PathBuf>,
     /// The mesh.
-    pub mesh: TubeMesh,
+    pub mesh: MeshParams,
     /// Constraints.
     #[serde(default)]
     pub constraint: Vec<ConstraintSpec>,
@@ -118,7 +118,7 @@ fn ten() -> u64 {
 /// ```
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct TubeMesh {
+pub struct MeshParams {
     /// a, cm.
     pub inner_radius: Option<f64>,
     /// b, cm.
@@ -150,7 +150,7 @@ fn ones() -> [usize; 3] {
     [1; 3]
 }
 
-impl TubeMesh {
+impl MeshParams {
     /// The mesh (files relative to `case_dir`).
     ///
     /// # Errors
@@ -660,24 +660,11 @@ impl Subsolver for ArteryParticipant {
     }
 
     fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(bincode::serde::encode_to_vec(
-            &self.state,
-            bincode::config::standard(),
-        )?)
+        Ok(self.state.encode())
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        let (st, _): (State, usize) =
-            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
-        if st.u.len() != self.state.u.len() {
-            return Err(format!(
-                "artery checkpoint of {} dofs; this wall has {}",
-                st.u.len(),
-                self.state.u.len()
-            )
-            .into());
-        }
-        self.state = st;
+        self.state = State::decode(bytes, self.state.u.len(), "artery")?;
         Ok(())
     }
 }

@@ -120,27 +120,7 @@ pub struct NewtonInfo {
     pub seconds: (f64, f64),
 }
 
-/// The generalized-α state of the wall at one time level.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct State {
-    /// Displacement coefficients (3 per control point), cm.
-    pub u: Vec<f64>,
-    /// Velocity, cm/s.
-    pub v: Vec<f64>,
-    /// Acceleration, cm/s².
-    pub a: Vec<f64>,
-}
-
-impl State {
-    /// At rest, undeformed.
-    pub fn zeros(n: usize) -> Self {
-        Self {
-            u: vec![0.0; n],
-            v: vec![0.0; n],
-            a: vec![0.0; n],
-        }
-    }
-}
+pub use protocol::state::{State, predict};
 
 /// How a Newton solve treats time.
 #[derive(Clone, Copy, Debug)]
@@ -543,9 +523,7 @@ impl Wall {
             params,
             Time::Dynamic { prev, dt, alpha },
         )?;
-        let (a_new, v_new) = kinematics(prev, &next.u, dt, alpha);
-        next.a = a_new;
-        next.v = v_new;
+        next.complete_step(prev, dt, alpha);
         Ok(info)
     }
 
@@ -724,7 +702,7 @@ impl Wall {
         let (u_alpha, inertia, scale, mass_coef) = match time {
             Time::Static => (u.to_vec(), None, 1.0, 0.0),
             Time::Dynamic { prev, dt, alpha } => {
-                let (a1, v1) = kinematics(prev, u, dt, alpha);
+                let (a1, v1) = alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u);
                 let (am, af) = (alpha.alpha_m, alpha.alpha_f);
                 let mut ua = vec![0.0; n];
                 let mut g = vec![0.0; n];
@@ -996,18 +974,6 @@ pub struct PointEval {
     pub displacement: [f64; 3],
     /// Deformation gradient F = I + ∇_X y.
     pub f: [[f64; 3]; 3],
-}
-
-/// Same-velocity predictor: y_{n+1} = y_n + Δt v_n + Δt²(½ − β) a_n with v_{n+1} = v_n, as
-/// consistent with a_{n+1} = (γ − 1)/γ a_n (Chung–Hulbert).
-pub fn predict(prev: &State, dt: f64, alpha: GenAlpha) -> State {
-    let (u, v, a) = alpha.predict(dt, &prev.u, &prev.v, &prev.a);
-    State { u, v, a }
-}
-
-/// a_{n+1}, v_{n+1} from y_{n+1} (Newmark relations).
-fn kinematics(prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) -> (Vec<f64>, Vec<f64>) {
-    alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u)
 }
 
 /// F = I + ∇_X y at quadrature point q.

@@ -174,7 +174,6 @@ impl LeafletCurves {
 /// # Errors
 /// As [`leaflet_curves`]; fewer than 2 elements a direction.
 pub fn leaflet_surface(
-    root: &crate::root::Root,
     lumen: &iga::surface::NurbsSurface<3>,
     keys: &KeyPoints,
     k: usize,
@@ -198,7 +197,6 @@ pub fn leaflet_surface(
     if u1 < u0 {
         u1 += 1.0;
     }
-    let _ = root;
     let on_root = |u: f64, v: f64| lumen.point_with(u.rem_euclid(1.0), v, &mut lumen.workspace(0));
     let lines = |s: f64, t: f64, on: &dyn Fn(f64, f64) -> V3| -> V3 {
         let u = if s < 0.5 { u0 } else { u1 };
@@ -305,7 +303,7 @@ mod tests {
         let lumen = root.lumen_surface(36, 30).unwrap();
         let keys = root.key_points(&lumen);
         for k in 0..3 {
-            let (c, s) = leaflet_surface(&root, &lumen, &keys, k, &Design::PAPER, 21, 29).unwrap();
+            let (c, s) = leaflet_surface(&lumen, &keys, k, &Design::PAPER, 21, 29).unwrap();
             let mut e = s.workspace(0);
             let d = |a: &V3, b: &V3| dot(&sub(a, b), &sub(a, b)).sqrt();
             assert!(d(&s.point_with(0.0, 1.0, &mut e), &c.p[0]) < 1e-12);

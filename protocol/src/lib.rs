@@ -33,6 +33,7 @@ pub mod memory;
 pub mod message;
 pub mod participant;
 pub mod process;
+pub mod state;
 pub mod subsolver;
 pub mod transport;
 pub mod verify;

@@ -50,11 +50,9 @@ fn newton(c: &mut Criterion) {
     let cache =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/valve-closed-21x29.bin");
     let mut shell = valve(nu, nv);
-    let cached: Option<State> = std::fs::read(&cache)
+    let cached = std::fs::read(&cache)
         .ok()
-        .and_then(|b| bincode::serde::decode_from_slice(&b, bincode::config::standard()).ok())
-        .map(|(s, _)| s)
-        .filter(|s: &State| s.u.len() == 3 * shell.num_nodes());
+        .and_then(|b| State::decode(&b, 3 * shell.num_nodes(), "cached valve").ok());
     let state = match cached {
         Some(s) => s,
         None => {
@@ -67,9 +65,7 @@ fn newton(c: &mut Criterion) {
                 closed.newton_per_step,
                 t0.elapsed().as_secs_f64()
             );
-            let bytes =
-                bincode::serde::encode_to_vec(&closed.state, bincode::config::standard()).unwrap();
-            let _ = std::fs::write(&cache, bytes);
+            let _ = std::fs::write(&cache, closed.state.encode());
             closed.state
         }
     };

@@ -828,13 +828,16 @@ impl Subsolver for ShellParticipant {
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
         self.state = self.next.clone();
+        // Contact pairs at the accepted state (for CA and the written contact status).
+        self.shell
+            .as_mut()
+            .expect("initialized")
+            .update_contact(&self.state.u);
         if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)
         {
             self.write_results(step.t_end())?;
         }
         let shell = self.shell.as_mut().expect("initialized");
-        // Contact pairs at the accepted state.
-        shell.residual(&self.state.u, &Loads::default())?;
         let ca = shell.contact_area();
         let mut q = vec![
             Quantity {
@@ -867,24 +870,11 @@ impl Subsolver for ShellParticipant {
     }
 
     fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(bincode::serde::encode_to_vec(
-            &self.state,
-            bincode::config::standard(),
-        )?)
+        Ok(self.state.encode())
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        let (st, _): (State, usize) =
-            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
-        if st.u.len() != self.state.u.len() {
-            return Err(format!(
-                "shell checkpoint of {} values; this shell has {}",
-                st.u.len(),
-                self.state.u.len()
-            )
-            .into());
-        }
-        self.state = st;
+        self.state = State::decode(bytes, self.state.u.len(), "shell")?;
         Ok(())
     }
 }

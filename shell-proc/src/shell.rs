@@ -195,38 +195,7 @@ pub struct NewtonInfo {
     pub seconds: (f64, f64),
 }
 
-/// The generalized-α state (3 values per control point).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct State {
-    /// Displacement, cm.
-    pub u: Vec<f64>,
-    /// Velocity, cm/s.
-    pub v: Vec<f64>,
-    /// Acceleration, cm/s².
-    pub a: Vec<f64>,
-}
-
-impl State {
-    /// At rest, undeformed.
-    pub fn zeros(n: usize) -> Self {
-        Self {
-            u: vec![0.0; n],
-            v: vec![0.0; n],
-            a: vec![0.0; n],
-        }
-    }
-}
-
-/// The same-velocity predictor: v = vₙ, a = (γ − 1)/γ aₙ, u from the Newmark formula.
-pub fn predict(prev: &State, dt: f64, alpha: GenAlpha) -> State {
-    let (u, v, a) = alpha.predict(dt, &prev.u, &prev.v, &prev.a);
-    State { u, v, a }
-}
-
-/// Newmark: acceleration and velocity at n+1 from the displacement.
-fn newmark(prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) -> (Vec<f64>, Vec<f64>) {
-    alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u)
-}
+pub use protocol::state::{State, predict};
 
 #[derive(Clone, Copy, Debug)]
 enum Time<'a> {
@@ -275,6 +244,8 @@ pub struct Shell {
     dof_of: Vec<usize>,
     num_dofs: usize,
     fixed: Vec<usize>,
+    /// Whether each unknown is fixed.
+    is_fixed: Vec<bool>,
     elements: Vec<Element>,
     qps: Vec<QuadPoint>,
     pattern: Arc<SymbolicSparseColMat<usize>>,
@@ -288,6 +259,8 @@ pub struct Shell {
     qp_elem: Vec<usize>,
     /// Reference position of each quadrature point.
     qp_ref: Vec<V3>,
+    /// Patch of each quadrature point.
+    qp_patch: Vec<usize>,
     /// Element pairs the pattern couples (contact).
     coupled: BTreeSet<(usize, usize)>,
     /// The active contact pairs of the last residual evaluation.
@@ -520,6 +493,10 @@ impl Shell {
         let mut fixed: Vec<usize> = fixed_nc.iter().map(|&i| dof_of[i]).collect();
         fixed.sort_unstable();
         fixed.dedup();
+        let mut is_fixed = vec![false; num_dofs];
+        for &d in &fixed {
+            is_fixed[d] = true;
+        }
         // Elements and quadrature points.
         let mut elements = Vec::new();
         let mut qps = Vec::new();
@@ -594,8 +571,10 @@ impl Shell {
                 }
             }
         }
+        let qp_patch = qp_elem.iter().map(|&e| elements[e].patch).collect();
         let mut shell = Self {
             contact: None,
+            qp_patch,
             qp_elem,
             qp_ref,
             coupled: BTreeSet::new(),
@@ -615,6 +594,7 @@ impl Shell {
             dof_of,
             num_dofs,
             fixed,
+            is_fixed,
             local_k: elements
                 .iter()
                 .map(|e| vec![0.0; e.dofs.len().pow(2)])
@@ -708,7 +688,8 @@ impl Shell {
         r: &mut [f64],
     ) -> f64 {
         let mut energy = 0.0;
-        for (k, &(q, beta)) in self.wall_qps.clone().iter().enumerate() {
+        for k in 0..self.wall_qps.len() {
+            let (q, beta) = self.wall_qps[k];
             let el = &self.elements[self.qp_elem[q]];
             let qp = &self.qps[q];
             let da = qp.w * qp.reference.area;
@@ -743,6 +724,16 @@ impl Shell {
             }
         }
         energy
+    }
+
+    /// ‖r‖ over the unknowns that are not fixed.
+    fn free_norm(&self, r: &[f64]) -> f64 {
+        r.iter()
+            .zip(&self.is_fixed)
+            .filter(|(_, f)| !**f)
+            .map(|(x, _)| x * x)
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// The time spent so far in assembly, contact and linear solves.
@@ -1019,6 +1010,25 @@ impl Shell {
         self.assemble_mass();
     }
 
+    /// Finds the contact pairs at `u` (into `self.pairs`); returns the quadrature-point
+    /// positions.
+    fn search_contact(&mut self, u: &[f64], cp: &ContactParams) -> Vec<V3> {
+        let x = self.quadrature_positions(u);
+        self.pairs = find_pairs(&x, &self.qp_patch, &self.qp_ref, cp);
+        x
+    }
+
+    /// The contact pairs at `u` (what [`contact_area`](Self::contact_area) and
+    /// [`contact_status`](Self::contact_status) report), without assembling anything.
+    pub fn update_contact(&mut self, u: &[f64]) {
+        match self.contact {
+            Some(cp) => {
+                self.search_contact(u, &cp);
+            }
+            None => self.pairs.clear(),
+        }
+    }
+
     /// Contact: finds the pairs, grows the pattern if needed, adds Ψ's gradient (and Hessian)
     /// into `r` (and `self.k`). Returns Ψ.
     fn add_contact(&mut self, u: &[f64], tangent: bool, r: &mut [f64]) -> f64 {
@@ -1026,13 +1036,7 @@ impl Shell {
             self.pairs.clear();
             return 0.0;
         };
-        let x = self.quadrature_positions(u);
-        let qp_patch: Vec<usize> = self
-            .qp_elem
-            .iter()
-            .map(|&e| self.elements[e].patch)
-            .collect();
-        self.pairs = find_pairs(&x, &qp_patch, &self.qp_ref, &cp);
+        let x = self.search_contact(u, &cp);
         if tangent {
             let before = self.coupled.len();
             for p in &self.pairs {
@@ -1073,7 +1077,7 @@ impl Shell {
             b: BTreeMap<usize, M3>,
         }
         let mut groups: BTreeMap<(usize, usize), Group> = BTreeMap::new();
-        for p in &self.pairs.clone() {
+        for p in &self.pairs {
             let (qa, qb) = (&self.qps[p.a], &self.qps[p.b]);
             let ww = qa.w * qa.reference.area * qb.w * qb.reference.area;
             let (e, f, h) = pair_response(&x[p.a], &x[p.b], ww, &cp);
@@ -1362,14 +1366,13 @@ impl Shell {
         let x0 = &self.x0;
         let qps = &self.qps;
         let patches = &self.patches;
-        let offsets = &self.offsets;
         let qp_forces = loads.qp_forces.as_deref();
         let energies: Vec<Result<f64, ShellError>> = self
             .elements
             .par_iter()
             .zip(self.local_k.par_iter_mut())
             .zip(self.local_f.par_iter_mut())
-            .map(|((el, ke), fe)| {
+            .map_init(Scratch::default, |scratch, ((el, ke), fe)| {
                 ke.iter_mut().for_each(|v| *v = 0.0);
                 fe.iter_mut().for_each(|v| *v = 0.0);
                 let pressure = loads.pressure.get(el.patch).copied().unwrap_or(0.0);
@@ -1384,6 +1387,7 @@ impl Shell {
                     qp_forces.map(|f| &f[3 * el.qps.start..3 * el.qps.end]),
                     tangent.then_some(ke.as_mut_slice()),
                     fe,
+                    scratch,
                 )
                 .map_err(|e| ShellError::Element {
                     patch: patches[el.patch].name.clone(),
@@ -1392,7 +1396,6 @@ impl Shell {
                 })
             })
             .collect();
-        let _ = offsets;
         let mut energy = 0.0;
         for e in energies {
             energy += e?;
@@ -1615,17 +1618,7 @@ impl Shell {
             self.assemble(u, &scaled(*p + 1.0), false, &mut r1)?;
             self.assemble(u, &scaled(*p), true, &mut r)?;
             let gap = target - u[3 * dof.0 + dof.1];
-            let mut is_fixed = vec![false; n];
-            for &d in &self.fixed {
-                is_fixed[d] = true;
-            }
-            let norm = r
-                .iter()
-                .zip(&is_fixed)
-                .filter(|(_, f)| !**f)
-                .map(|(x, _)| x * x)
-                .sum::<f64>()
-                .sqrt();
+            let norm = self.free_norm(&r);
             info.residuals.push(norm);
             // The reference is the largest residual seen (the first is 0 from a converged
             // state whose control value just changed).
@@ -1719,9 +1712,7 @@ impl Shell {
             params,
             Time::Dynamic { prev, dt, alpha },
         )?;
-        let (a, v) = newmark(prev, &next.u, dt, alpha);
-        next.a = a;
-        next.v = v;
+        next.complete_step(prev, dt, alpha);
         Ok(info)
     }
 
@@ -1737,10 +1728,6 @@ impl Shell {
         let mut info = NewtonInfo::default();
         let mut r = vec![0.0; n];
         let mut du_node = vec![0.0; u.len()];
-        let mut is_fixed = vec![false; n];
-        for &d in &self.fixed {
-            is_fixed[d] = true;
-        }
         let mut r0 = None;
         for it in 0..=params.max_iterations {
             let t0 = std::time::Instant::now();
@@ -1756,7 +1743,7 @@ impl Shell {
                         let ua: Vec<f64> = (0..u.len())
                             .map(|i| prev.u[i] + alpha.alpha_f * (u[i] - prev.u[i]))
                             .collect();
-                        let (a, v) = newmark(prev, u, dt, alpha);
+                        let (a, v) = alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u);
                         let am: Vec<f64> = (0..u.len())
                             .map(|i| prev.a[i] + alpha.alpha_m * (a[i] - prev.a[i]))
                             .collect();
@@ -1790,19 +1777,13 @@ impl Shell {
                                 let cm = alpha.alpha_m / (b * dt * dt)
                                     + self.damping * alpha.alpha_f * g / (b * dt);
                                 let kf = alpha.alpha_f;
-                                let mv = self.mass.values().to_vec();
+                                let mv = self.mass.values();
                                 for (kv, m) in self.k.values_mut().iter_mut().zip(mv) {
                                     *kv = kf * *kv + cm * m;
                                 }
                             }
                         }
-                        let norm = r
-                            .iter()
-                            .zip(&is_fixed)
-                            .filter(|(_, f)| !**f)
-                            .map(|(x, _)| x * x)
-                            .sum::<f64>()
-                            .sqrt();
+                        let norm = self.free_norm(&r);
                         // A correction that makes the residual explode is halved too.
                         let prev = info.residuals.last().copied().unwrap_or(f64::INFINITY);
                         if it > 0
@@ -1906,6 +1887,14 @@ fn geometric_q(b: &SurfaceBasis, x0: &[V3], offset: usize, u: Option<&[f64]>) ->
     q
 }
 
+/// Per-thread buffers of the element tangent (B, T and Bᵀ T), kept across elements.
+#[derive(Default)]
+struct Scratch {
+    bmat: Vec<f64>,
+    tmat: Vec<f64>,
+    kint: Vec<f64>,
+}
+
 /// Rows of B and T per quadrature point: q (15) and the pressure's R (3).
 const ROWS: usize = 18;
 
@@ -1932,6 +1921,7 @@ fn element(
     qp_forces: Option<&[f64]>,
     ke: Option<&mut [f64]>,
     fe: &mut [f64],
+    scratch: &mut Scratch,
 ) -> Result<f64, ShellError> {
     let nb = el.nodes.len();
     let n = 3 * nb;
@@ -1942,14 +1932,13 @@ fn element(
         .collect();
     let mut h = [0.0; 225];
     let mut energy = 0.0;
-    let (mut bmat, mut tmat) = if ke.is_some() {
-        (
-            vec![0.0; ROWS * qps.len() * n],
-            vec![0.0; ROWS * qps.len() * n],
-        )
-    } else {
-        (Vec::new(), Vec::new())
-    };
+    let Scratch { bmat, tmat, kint } = scratch;
+    if ke.is_some() {
+        // Every entry of T is written below; B only at its non-zeros.
+        bmat.clear();
+        bmat.resize(ROWS * qps.len() * n, 0.0);
+        tmat.resize(ROWS * qps.len() * n, 0.0);
+    }
     for (iq, q) in qps.iter().enumerate() {
         let mut qv = [[0.0; 3]; 5];
         for a in 0..nb {
@@ -2028,12 +2017,12 @@ fn element(
     if let Some(ke) = ke {
         // K = Bᵀ T, column-major; ke is row-major.
         let rows = ROWS * qps.len();
-        let mut kint = vec![0.0; n * n];
+        kint.resize(n * n, 0.0);
         faer::linalg::matmul::matmul(
-            faer::MatMut::from_column_major_slice_mut(&mut kint, n, n),
+            faer::MatMut::from_column_major_slice_mut(kint, n, n),
             faer::Accum::Replace,
-            faer::MatRef::from_column_major_slice(&bmat, rows, n).transpose(),
-            faer::MatRef::from_column_major_slice(&tmat, rows, n),
+            faer::MatRef::from_column_major_slice(bmat, rows, n).transpose(),
+            faer::MatRef::from_column_major_slice(tmat, rows, n),
             1.0,
             faer::Par::Seq,
         );
@@ -2156,17 +2145,12 @@ mod tests {
     use super::*;
     use crate::contact::ContactParams;
     use crate::material::Material;
-    use crate::verify::{arc, refine};
+    use crate::verify::{arc, refine, segment};
 
     fn curved_shell(material: Material, n: usize) -> Shell {
         // A perturbed rational cylinder section, cubic: a generic curved patch.
         let a = arc(2.0, 1.2);
-        let line = iga::curve::NurbsCurve::new(
-            iga::knots::KnotVector::uniform(1, 1),
-            vec![[0.0], [1.5]],
-            vec![1.0, 1.0],
-        )
-        .unwrap();
+        let line = segment(1.5);
         let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap();
         let s = refine(s, 3, n, n);
         let pts: Vec<V3> = s
@@ -2200,6 +2184,47 @@ mod tests {
         .unwrap()
     }
 
+    /// K(u) δ against central differences (r(u + hδ) − r(u − hδ))/2h, every row within
+    /// `tol` × max |K δ|; the shell must have no ties (unknowns = node components).
+    fn assert_tangent_matches_fd(
+        shell: &mut Shell,
+        u: &[f64],
+        dir: &[f64],
+        loads: &Loads,
+        h: f64,
+        tol: f64,
+    ) {
+        let n = u.len();
+        assert_eq!(shell.num_dofs(), n, "no ties: unknown space = node space");
+        let k = shell.tangent(u, loads).unwrap().clone();
+        let pairs = shell.contact_pairs().len();
+        let up: Vec<f64> = u.iter().zip(dir).map(|(a, b)| a + h * b).collect();
+        let um: Vec<f64> = u.iter().zip(dir).map(|(a, b)| a - h * b).collect();
+        let rp = shell.residual(&up, loads).unwrap();
+        assert_eq!(
+            pairs,
+            shell.contact_pairs().len(),
+            "the active set changed under +hδ"
+        );
+        let rm = shell.residual(&um, loads).unwrap();
+        assert_eq!(
+            pairs,
+            shell.contact_pairs().len(),
+            "the active set changed under −hδ"
+        );
+        let mut kd = vec![0.0; n];
+        k.mul_vec(dir, &mut kd);
+        let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        for i in 0..n {
+            let fd = (rp[i] - rm[i]) / (2.0 * h);
+            assert!(
+                (fd - kd[i]).abs() <= tol * scale,
+                "row {i}: K δ {} vs FD {fd}",
+                kd[i]
+            );
+        }
+    }
+
     /// K δ against central differences of the residual, with a follower pressure, at a finite
     /// displacement, for each material.
     #[test]
@@ -2226,25 +2251,7 @@ mod tests {
                 }],
                 ..Loads::default()
             };
-            let k = shell.tangent(&u, &loads).unwrap().clone();
-            let h = 1e-6;
-            let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
-            let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
-            let rp = shell.residual(&up, &loads).unwrap();
-            let rm = shell.residual(&um, &loads).unwrap();
-            // No ties here: unknown space = node space.
-            assert_eq!(shell.num_dofs(), 3 * nn);
-            let mut kd = vec![0.0; 3 * nn];
-            k.mul_vec(&dir, &mut kd);
-            let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
-            for i in 0..3 * nn {
-                let fd = (rp[i] - rm[i]) / (2.0 * h);
-                assert!(
-                    (fd - kd[i]).abs() <= 1e-6 * scale,
-                    "{m:?} row {i}: K δ {} vs FD {fd}",
-                    kd[i]
-                );
-            }
+            assert_tangent_matches_fd(&mut shell, &u, &dir, &loads, 1e-6, 1e-6);
         }
     }
 
@@ -2304,34 +2311,13 @@ mod tests {
             .collect();
         let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
         let loads = Loads::default();
-        let k = shell.tangent(&u, &loads).unwrap().clone();
+        shell.update_contact(&u);
         assert!(
             shell.contact_pairs().len() > 10,
             "{} pairs",
             shell.contact_pairs().len()
         );
-        let h = 1e-7;
-        let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
-        let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
-        let rp = shell.residual(&up, &loads).unwrap();
-        let np = shell.contact_pairs().len();
-        let rm = shell.residual(&um, &loads).unwrap();
-        assert_eq!(
-            np,
-            shell.contact_pairs().len(),
-            "the active set changed under the perturbation"
-        );
-        let mut kd = vec![0.0; 3 * nn];
-        k.mul_vec(&dir, &mut kd);
-        let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
-        for i in 0..3 * nn {
-            let fd = (rp[i] - rm[i]) / (2.0 * h);
-            assert!(
-                (fd - kd[i]).abs() <= 1e-5 * scale,
-                "row {i}: K δ {} vs FD {fd}",
-                kd[i]
-            );
-        }
+        assert_tangent_matches_fd(&mut shell, &u, &dir, &loads, 1e-7, 1e-5);
     }
 
     /// A plate held only by the leaflet–wall penalty over a band at one end: a prescribed
@@ -2339,22 +2325,8 @@ mod tests {
     /// balance the load (their resultant equals it).
     #[test]
     fn wall_penalty_carries_the_leaflet_and_balances_the_load() {
-        let s = NurbsSurface::tensor(
-            &iga::curve::NurbsCurve::new(
-                iga::knots::KnotVector::uniform(1, 1),
-                vec![[0.0], [2.0]],
-                vec![1.0, 1.0],
-            )
-            .unwrap(),
-            &iga::curve::NurbsCurve::new(
-                iga::knots::KnotVector::uniform(1, 1),
-                vec![[0.0], [1.0]],
-                vec![1.0, 1.0],
-            )
-            .unwrap(),
-            |x, y| [x[0], y[0], 0.0],
-        )
-        .unwrap();
+        let s =
+            NurbsSurface::tensor(&segment(2.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap();
         let s = refine(s, 3, 8, 4);
         let mut shell = Shell::new(
             vec![Patch {
@@ -2423,16 +2395,8 @@ mod tests {
     /// μ(λ² − 1/λ) = 5.25e6 at every quadrature point.
     #[test]
     fn von_mises_of_uniaxial_tension() {
-        let line = |l: f64| {
-            iga::curve::NurbsCurve::new(
-                iga::knots::KnotVector::uniform(1, 1),
-                vec![[0.0], [l]],
-                vec![1.0, 1.0],
-            )
-            .unwrap()
-        };
         let s = refine(
-            NurbsSurface::tensor(&line(2.0), &line(1.0), |x, y| [x[0], y[0], 0.0]).unwrap(),
+            NurbsSurface::tensor(&segment(2.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap(),
             3,
             3,
             2,
@@ -2467,12 +2431,7 @@ mod tests {
     fn bad_edges_and_c0_patches_are_refused() {
         let shell = |c: Constraint| {
             let a = arc(1.0, 1.0);
-            let line = iga::curve::NurbsCurve::new(
-                iga::knots::KnotVector::uniform(1, 1),
-                vec![[0.0], [1.0]],
-                vec![1.0, 1.0],
-            )
-            .unwrap();
+            let line = segment(1.0);
             let s = refine(
                 NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap(),
                 2,
@@ -2524,12 +2483,7 @@ mod tests {
             .unwrap()
             .insert_knot(0.5)
             .unwrap();
-        let line = iga::curve::NurbsCurve::new(
-            iga::knots::KnotVector::uniform(1, 1),
-            vec![[0.0], [1.0]],
-            vec![1.0, 1.0],
-        )
-        .unwrap();
+        let line = segment(1.0);
         let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]])
             .unwrap()
             .elevate_degree(1);

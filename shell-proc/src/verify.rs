@@ -91,7 +91,7 @@ pub fn arc(r: f64, phi: f64) -> NurbsCurve<2> {
 }
 
 /// A straight segment 0 → `l`.
-fn segment(l: f64) -> NurbsCurve<1> {
+pub(crate) fn segment(l: f64) -> NurbsCurve<1> {
     NurbsCurve::new(KnotVector::uniform(1, 1), vec![[0.0], [l]], vec![1.0, 1.0]).expect("valid")
 }
 
@@ -134,6 +134,25 @@ fn fixed(edge: &str, components: &[usize]) -> Constraint {
     }
 }
 
+/// The linear displacement at `at` of a one-patch St. Venant–Kirchhoff shell (patch "s").
+fn linear_displacement(
+    surface: NurbsSurface<3>,
+    (e, nu, t): (f64, f64, f64),
+    constraints: &[Constraint],
+    loads: &Loads,
+    at: [f64; 2],
+) -> Result<[f64; 3], ShellError> {
+    let mut shell = Shell::new(
+        vec![patch("s", surface)],
+        Section::new(Material::st_venant_kirchhoff(e, nu)?, t, 1),
+        1.0,
+        0.0,
+        constraints,
+    )?;
+    let u = shell.solve_linear(loads)?;
+    Ok(shell.point(0, at, &u).1)
+}
+
 /// Vertical deflection at the free-edge midpoint of the Scordelis–Lo roof (quarter model,
 /// degree `p`, `n` × `n` elements).
 ///
@@ -145,19 +164,12 @@ pub fn scordelis_lo_deflection(p: usize, n: usize) -> Result<f64, ShellError> {
     let a = arc(r, phi);
     let s = NurbsSurface::tensor(&a, &segment(0.5 * l), |c, y| [c[1], y[0], c[0]]).expect("valid");
     let s = refine(s, p, n, n);
-    let mut shell = Shell::new(
-        vec![patch("s", s)],
-        Section::new(Material::st_venant_kirchhoff(4.32e8, 0.0)?, 0.25, 1),
-        1.0,
-        0.0,
-        &[fixed("v0", &[0, 2]), sym("v1", 1), sym("u0", 0)],
-    )?;
     let loads = Loads {
         area_force: [0.0, 0.0, -90.0],
         ..Loads::default()
     };
-    let u = shell.solve_linear(&loads)?;
-    let (_, d) = shell.point(0, [1.0, 1.0], &u);
+    let constraints = [fixed("v0", &[0, 2]), sym("v1", 1), sym("u0", 0)];
+    let d = linear_displacement(s, (4.32e8, 0.0, 0.25), &constraints, &loads, [1.0, 1.0])?;
     Ok(-d[2])
 }
 
@@ -183,18 +195,6 @@ fn pinched_cylinder(quick: bool) -> Result<Vec<Check>, ShellError> {
     let a = arc(r, 0.5 * PI);
     let s = NurbsSurface::tensor(&a, &segment(0.5 * l), |c, z| [c[0], c[1], z[0]]).expect("valid");
     let s = refine(s, p, n, n);
-    let mut shell = Shell::new(
-        vec![patch("s", s)],
-        Section::new(Material::st_venant_kirchhoff(3e6, 0.3)?, 3.0, 1),
-        1.0,
-        0.0,
-        &[
-            fixed("v0", &[0, 1]),
-            sym("v1", 2),
-            sym("u0", 1),
-            sym("u1", 0),
-        ],
-    )?;
     let loads = Loads {
         points: vec![PointLoad {
             patch: 0,
@@ -203,8 +203,13 @@ fn pinched_cylinder(quick: bool) -> Result<Vec<Check>, ShellError> {
         }],
         ..Loads::default()
     };
-    let u = shell.solve_linear(&loads)?;
-    let (_, d) = shell.point(0, [1.0, 1.0], &u);
+    let constraints = [
+        fixed("v0", &[0, 1]),
+        sym("v1", 2),
+        sym("u0", 1),
+        sym("u1", 0),
+    ];
+    let d = linear_displacement(s, (3e6, 0.3, 3.0), &constraints, &loads, [1.0, 1.0])?;
     Ok(vec![Check::new(
         "pinched-cylinder",
         format!("radial displacement under the load, degree {p} {n}×{n} (1/8)"),
@@ -217,27 +222,15 @@ fn pinched_cylinder(quick: bool) -> Result<Vec<Check>, ShellError> {
 fn hemisphere(quick: bool) -> Result<Vec<Check>, ShellError> {
     let r = 10.0;
     let (p, n) = if quick { (3, 12) } else { (4, 24) };
-    // u along the meridian from the equator (z = 0) to the pole, v around from the x axis.
-    let meridian = arc(r, 0.5 * PI);
-    let around = arc(1.0, 0.5 * PI);
-    let s = NurbsSurface::tensor(&meridian, &around, |m, c| [m[0] * c[0], m[0] * c[1], m[1]])
-        .expect("valid");
-    let s = refine(s, p, n, n);
-    let mut shell = Shell::new(
-        vec![patch("s", s)],
-        Section::new(Material::st_venant_kirchhoff(6.825e7, 0.3)?, 0.04, 1),
-        1.0,
-        0.0,
-        &[
-            Constraint::Merge {
-                patch: "s".into(),
-                edge: "u1".into(),
-            },
-            fixed("u1", &[2]),
-            sym("v0", 1),
-            sym("v1", 0),
-        ],
-    )?;
+    let constraints = [
+        Constraint::Merge {
+            patch: "s".into(),
+            edge: "u1".into(),
+        },
+        fixed("u1", &[2]),
+        sym("v0", 1),
+        sym("v1", 0),
+    ];
     let loads = Loads {
         points: vec![
             PointLoad {
@@ -253,8 +246,13 @@ fn hemisphere(quick: bool) -> Result<Vec<Check>, ShellError> {
         ],
         ..Loads::default()
     };
-    let u = shell.solve_linear(&loads)?;
-    let (_, d) = shell.point(0, [0.0, 0.0], &u);
+    let d = linear_displacement(
+        hemisphere_patch(r, p, n),
+        (6.825e7, 0.3, 0.04),
+        &constraints,
+        &loads,
+        [0.0, 0.0],
+    )?;
     Ok(vec![Check::new(
         "hemisphere",
         format!("radial displacement at a load point, degree {p} {n}×{n} (quarter)"),
@@ -684,7 +682,7 @@ fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
     };
     let mut u = vec![0.0; 3 * shell.num_nodes()];
     shell.solve_static(&mut u, &loads, &NewtonParams::default())?;
-    shell.residual(&u, &loads)?;
+    shell.update_contact(&u);
     let ca = shell.contact_area();
     let dmin = shell
         .contact_pairs()
@@ -853,7 +851,7 @@ pub fn valve_closure(
         kin = shell.kinetic_energy(&state.v);
         kmax = kmax.max(kin);
     }
-    shell.residual(&state.u, &Loads::default())?;
+    shell.update_contact(&state.u);
     let ca_leaflets = shell.contact_area();
     let max_displacement = state
         .u

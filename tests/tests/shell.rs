@@ -117,7 +117,7 @@ uv = [0.92, 0.5]
     let indented: String = shell_params
         .lines()
         .map(|l| {
-            if l.starts_with('[') && !l.starts_with("[[") || l.starts_with("[[") {
+            if l.starts_with('[') {
                 l.replacen('[', "[participant.params.", 1).replacen(
                     "[participant.params.[",
                     "[[participant.params.",
