@@ -12,7 +12,7 @@
 //! | `dal-masses` | the multiplier tends to the constraint force and the velocity mismatch shrinks as Δt is halved |
 //! | `elastic-tube-1d` | IQN-ILS needs at most 8.6 coupling iterations per window (preCICE 3.4.1); plain Dirichlet–Neumann diverges |
 //! | `artery-*` | the artery's standalone checks (`artery-proc verify`: Lamé, finite inflation, sliding ends, prestress, breathing mode) |
-//! | `fluid-*` | the fluid's standalone checks (`fluid-proc verify`: Poiseuille, Womersley, ALE, resistance outlet, RCR Windkessel, immersed disk) |
+//! | `fluid-*` | the fluid's standalone checks (`fluid-proc verify`: Poiseuille, Womersley, ALE, resistance outlet, RCR Windkessel, immersed disk, Schäfer–Turek 3D-1Z) |
 //! | `shell-*` | the shell's standalone checks (`shell-proc verify`: Scordelis–Lo, pinched cylinder, hemisphere, Sze cantilever, plate vibration, balloon, Fung tube, contact) |
 
 use std::path::{Path, PathBuf};
@@ -136,6 +136,7 @@ pub const CHECKS: &[&str] = &[
     "fluid-resistance",
     "fluid-windkessel",
     "fluid-immersed-disk",
+    "fluid-schafer-turek",
 ];
 
 /// Runs one check.

@@ -16,12 +16,14 @@
 //!   linear elasticity factored once;
 //! - [`participant`]: the case parameters (mesh, boundaries, outlets, immersed points), the
 //!   fields, the results;
+//! - [`schafer_turek`]: the 3D-1Z cylinder benchmark's multipatch mesh and measurements;
 //! - [`verify`]: the verification checks (`fluid-proc verify`, `valsalva verify fluid-*`).
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
 pub mod mesh_motion;
 pub mod participant;
+pub mod schafer_turek;
 pub mod solver;
 pub mod verify;
 pub mod vms;

@@ -286,6 +286,8 @@ pub struct FluidSolver {
     reuse_preconditioner: bool,
     /// Preconditioner factorizations so far.
     factorizations: usize,
+    /// The levels of the last converged solve (for consistent boundary forces).
+    last: Option<Levels>,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -343,6 +345,7 @@ impl FluidSolver {
             immersed: None,
             reuse_preconditioner: true,
             factorizations: 0,
+            last: None,
         })
     }
 
@@ -425,6 +428,7 @@ impl FluidSolver {
         let mut x = std::mem::take(&mut self.up);
         self.impose(&mut x);
         self.up = x;
+        self.last = None;
         Ok(())
     }
 
@@ -516,6 +520,7 @@ impl FluidSolver {
                 w.pc = pc;
             }
         }
+        self.last = None;
         Ok(())
     }
 
@@ -684,6 +689,79 @@ impl FluidSolver {
         Ok(pa / a)
     }
 
+    /// The force (dyn) the fluid exerts on the named boundary, from the residual of the last
+    /// converged solve or step (the "consistent" or variational reaction): with
+    /// w = Σ_{A on Γ} N_A e_i, which is 1 on Γ and vanishes one element layer away,
+    ///
+    /// F_i = −R(w) = −[∫_Ω w·ρ(u̇ + (u − û)·∇u) + ∇w : σ + stabilization dΩ − ∫_{Γ_N} w·h dΓ],
+    ///
+    /// which by the weak form equals −∫_Γ σ n dΓ (n out of the fluid) and converges at the rate
+    /// of the energy norm squared, unlike the point-wise traction. Where Γ meets another
+    /// no-slip face the strip of that face within one element of the junction is included.
+    /// Before any solve the steady residual of the current state is used.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary; mesh errors.
+    pub fn boundary_force(&self, name: &str) -> Result<[f64; 3], FluidError> {
+        let nodes = self
+            .mesh
+            .boundary_nodes(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let steady;
+        let lv = match &self.last {
+            Some(lv) => lv,
+            None => {
+                steady = Levels {
+                    up: self.up.clone(),
+                    acc: None,
+                    dt: None,
+                    c_a: 0.0,
+                    c_u: 1.0,
+                    af: 1.0,
+                };
+                &steady
+            }
+        };
+        let mut r = vec![0.0; self.up.len()];
+        self.residual(lv, None, &mut r)?;
+        let mut f = [0.0; 3];
+        for a in nodes {
+            for (i, fi) in f.iter_mut().enumerate() {
+                *fi -= r[4 * a + i];
+            }
+        }
+        Ok(f)
+    }
+
+    /// The force (dyn) the fluid exerts on the named boundary by quadrature of the traction of
+    /// the current state, ∫_Γ (p n − μ(∇u + ∇uᵀ) n) dΓ with n out of the fluid (one order less
+    /// accurate than [`boundary_force`](Self::boundary_force), but local to Γ).
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn surface_force(&self, name: &str) -> Result<[f64; 3], FluidError> {
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let mu = self.fluid.viscosity;
+        let mut f = [0.0; 3];
+        self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
+            let n = ev.normal(q);
+            let p = ev.interpolate(q, &self.up, 4, 3);
+            let g: [[f64; 3]; 3] =
+                std::array::from_fn(|c| ev.interpolate_gradient(q, &self.up, 4, c));
+            for (i, fi) in f.iter_mut().enumerate() {
+                let mut t = p * n[i];
+                for j in 0..3 {
+                    t -= mu * (g[i][j] + g[j][i]) * n[j];
+                }
+                *fi += t * ev.dx(q);
+            }
+        });
+        Ok(f)
+    }
+
     fn flow_rate_faces(&self, faces: &[(PatchFace, Element)], up: &[f64]) -> f64 {
         let mut q = 0.0;
         self.for_face_points(faces, |ev, k| {
@@ -781,6 +859,18 @@ impl FluidSolver {
             nodes: ev.nodes().to_vec(),
             values: ev.values(0).to_vec(),
         })
+    }
+
+    /// Velocity and pressure at the parametric point `xi` of patch `patch` (None outside its
+    /// parameter domain): for points on the boundary, where locating a physical point is
+    /// ambiguous.
+    pub fn probe_parametric(&self, patch: usize, xi: [f64; 3]) -> Option<([f64; 3], f64)> {
+        if patch >= self.mesh.patches().len() {
+            return None;
+        }
+        let row = self.row_at(patch, xi)?;
+        let u = std::array::from_fn(|c| row.interpolate(&self.up, 4, c));
+        Some((u, row.interpolate(&self.up, 4, 3)))
     }
 
     /// Velocity and pressure at the physical point `x` (None outside the mesh).
@@ -914,14 +1004,16 @@ impl FluidSolver {
         let x0 = self.up.clone();
         let mut x = x0;
         self.impose(&mut x);
-        let info = self.newton(&mut x, params, |x| Levels {
+        let steady = |x: &[f64]| Levels {
             up: x.to_vec(),
             acc: None,
             dt: None,
             c_a: 0.0,
             c_u: 1.0,
             af: 1.0,
-        })?;
+        };
+        let info = self.newton(&mut x, params, steady)?;
+        self.last = Some(steady(&x));
         self.up = x;
         Ok(info)
     }
@@ -975,7 +1067,7 @@ impl FluidSolver {
             }
         })?;
         // Windkessel states advance with the flow rate at n + αf of the converged step.
-        let (up_af, _) = level(&x);
+        let (up_af, acc_am) = level(&x);
         for t in 0..self.tractions.len() {
             if let Outlet::Windkessel(mut w) = self.tractions[t].outlet {
                 let q = self.flow_rate_faces(&self.tractions[t].faces, &up_af);
@@ -988,6 +1080,14 @@ impl FluidSolver {
                 self.acc[k] = (x[k] - un[k]) / (gamma * dt) - (1.0 - gamma) / gamma * an[k];
             }
         }
+        self.last = Some(Levels {
+            up: up_af,
+            acc: Some(acc_am),
+            dt: Some(dt),
+            c_a: am / (gamma * dt),
+            c_u: af,
+            af,
+        });
         self.up = x;
         Ok(info)
     }

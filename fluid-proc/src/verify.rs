@@ -9,6 +9,7 @@
 //! | `resistance` | pipe R 0.5, L 5 driven by an inlet pressure (Re ≈ 3) into a resistance outlet R = 20 (3.3 × the pipe's own, where a lagged outlet pressure diverges): steady Q against p_in/(R + 8μL/(πR⁴)) within 1 %, Newton quadratic (≤ 6 iterations) |
 //! | `windkessel` | the RCR outlet's 0-D state under a prescribed sinusoidal flow, advanced as the fluid advances it (level n + αf): pressure against the closed-form periodic response within 0.5 % after the transient |
 //! | `immersed-disk` | a rigid disk of shell points (a stub shell) across the pipe R 0.5, L 5 under Δp = 10 dyn/cm² (creeping flow): flow below 1 % of the open pipe's Δp/(8μL/(πR⁴)); a disk of radius 0.25 moving along the axis at 1 cm/s in a pipe open at both ends: mean fluid velocity at its points within 1 % of the disk's (β_NOR 2000, β_TAN 200 g/(cm² s), the paper's values on M1) |
+//! | `schafer-turek` | the 3D-1Z benchmark (steady Re 20 past a cylinder spanning a channel of square section, [`crate::schafer_turek`]): c_D in [6.05, 6.25], c_L in [0.008, 0.010], Δp in [0.165, 0.175] (the benchmark's ranges; reference = the range's middle, tolerance = its half-width); full: three refinement levels (1,968, 6,696 and 23,940 elements), every value asserted on each except c_L on the coarsest; quick: the coarser level, c_D and Δp asserted, c_L reported |
 //! | `poiseuille` | steady pipe flow at Re 100 (R 0.5, L 5, parabolic inflow, traction-free outlet): drop of the section-mean pressure from z = 1 to z = 4 against 8μLQ/(πR⁴) within 0.5 %, centreline velocity against 2Q/(πR²) within 0.5 %, outflow = inflow to 1e-6 (the Newton tolerance) |
 
 use iga::multipatch::{Multipatch, ogrid_cylinder};
@@ -27,6 +28,7 @@ pub const CHECKS: &[&str] = &[
     "resistance",
     "windkessel",
     "immersed-disk",
+    "schafer-turek",
 ];
 
 /// Runs the check `name` (quick or full).
@@ -41,6 +43,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, FluidError> {
         "resistance" => resistance_check(quick),
         "windkessel" => windkessel_check(quick),
         "immersed-disk" => disk_check(quick),
+        "schafer-turek" => schafer_turek_check(quick),
         _ => Err(FluidError::parameter(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -759,6 +762,52 @@ fn disk_check(quick: bool) -> Result<Vec<Check>, FluidError> {
     Ok(out)
 }
 
+/// The benchmark's accepted ranges (low, high) of c_D, c_L and Δp.
+const SCHAFER_TUREK_RANGES: [(&str, f64, f64); 3] = [
+    ("c_D", 6.05, 6.25),
+    ("c_L", 0.008, 0.010),
+    ("Δp", 0.165, 0.175),
+];
+
+fn schafer_turek_check(quick: bool) -> Result<Vec<Check>, FluidError> {
+    use crate::schafer_turek::{Resolution, run};
+    // (level, lift asserted)
+    let levels: &[(u32, bool)] = if quick {
+        &[(0, false)]
+    } else {
+        &[(0, false), (1, true), (2, true)]
+    };
+    let mut out = Vec::new();
+    for &(level, lift) in levels {
+        let r = run(Resolution::level(level), &NewtonParams::default())?;
+        let mesh = format!("{} elements, {} unknowns", r.elements, r.dofs);
+        for (k, (name, lo, hi)) in SCHAFER_TUREK_RANGES.into_iter().enumerate() {
+            let value = [r.drag, r.lift, r.pressure_drop][k];
+            let mid = 0.5 * (lo + hi);
+            let tol = if k == 1 && !lift {
+                f64::INFINITY
+            } else {
+                (hi - lo) / (2.0 * mid)
+            };
+            out.push(Check::new(
+                "schafer-turek",
+                format!("{name} in [{lo}, {hi}], {mesh}"),
+                value,
+                mid,
+                tol,
+            ));
+        }
+        out.push(Check::new(
+            "schafer-turek",
+            format!("outflow, {mesh}"),
+            r.flow.1,
+            r.flow.0,
+            1e-6,
+        ));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -820,6 +869,22 @@ mod tests {
         eprintln!("{d:?}");
         assert!(d.blocked.abs() < 1e-2 * d.open, "{d:?}");
         assert!((d.dragged.0 / d.dragged.1 - 1.0).abs() < 1e-2, "{d:?}");
+    }
+
+    #[test]
+    fn schafer_turek_drag_and_pressure_drop_on_the_coarse_mesh() {
+        let rows = run("schafer-turek", true).unwrap();
+        for r in &rows {
+            eprintln!("{r:?}");
+        }
+        assert_eq!(rows.len(), 4);
+        assert!(rows.iter().all(|r| r.pass), "{rows:#?}");
+        // The drag lies within 1 % of Braack & Richter's 6.18533 already here.
+        assert!(
+            (rows[0].computed / 6.18533 - 1.0).abs() < 1e-2,
+            "{:?}",
+            rows[0]
+        );
     }
 
     #[test]

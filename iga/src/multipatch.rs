@@ -442,7 +442,7 @@ pub fn block(lo: [f64; 3], hi: [f64; 3]) -> Multipatch {
 
 /// A quadratic 90° arc about the origin from angle `a0` to `a0 + π/2` at radius `r`: three
 /// control points and weights (1, √2/2, 1).
-fn arc(r: f64, a0: f64) -> [([f64; 2], f64); 3] {
+pub fn arc(r: f64, a0: f64) -> [([f64; 2], f64); 3] {
     let h = std::f64::consts::FRAC_1_SQRT_2;
     let mid = a0 + std::f64::consts::FRAC_PI_4;
     let at = |a: f64, s: f64| [s * a.cos(), s * a.sin()];
@@ -469,7 +469,7 @@ fn square_side(s: f64, a0: f64) -> [([f64; 2], f64); 3] {
 
 /// A ring patch between an inner and an outer three-point edge: u radial (linear), v along the
 /// edges (quadratic), w axial (linear) — positive Jacobian for counter-clockwise edges.
-fn ring_patch(
+pub fn ring_patch(
     inner: [([f64; 2], f64); 3],
     outer: [([f64; 2], f64); 3],
     length: f64,
@@ -490,7 +490,8 @@ fn ring_patch(
     NurbsVolume::new([lin.clone(), quad, lin], pts, ws).expect("valid ring patch")
 }
 
-fn pf(patch: usize, dir: usize, upper: bool) -> PatchFace {
+/// Face `dir` (upper or lower side) of patch `patch`.
+pub fn pf(patch: usize, dir: usize, upper: bool) -> PatchFace {
     PatchFace {
         patch,
         face: Face::new(dir, upper),

@@ -16,10 +16,28 @@ pub struct Check {
     pub reference: f64,
     /// Error measure: relative, or absolute when the reference is 0.
     pub error: f64,
-    /// Largest accepted error.
+    /// Largest accepted error (∞ for a row that is reported, not asserted; JSON `null`).
+    #[serde(with = "unbounded")]
     pub tolerance: f64,
     /// Within tolerance.
     pub pass: bool,
+}
+
+/// An f64 whose infinity travels as JSON `null` (which JSON has no number for).
+mod unbounded {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
 }
 
 impl Check {
@@ -101,5 +119,22 @@ pub fn main<E: std::fmt::Display>(
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reported_row_round_trips_through_json() {
+        let rows = vec![
+            Check::new("c", "asserted".into(), 1.01, 1.0, 0.02),
+            Check::new("c", "reported".into(), 3.0, 1.0, f64::INFINITY),
+        ];
+        let text = serde_json::to_string(&rows).unwrap();
+        let back: Vec<Check> = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, rows);
+        assert!(back[1].pass && back[1].tolerance.is_infinite());
     }
 }
