@@ -16,6 +16,7 @@
 //!   linear elasticity factored once;
 //! - [`participant`]: the case parameters (mesh, boundaries, outlets, immersed points), the
 //!   fields, the results;
+//! - [`sampling`]: cutting planes (velocity on a grid, flow rate through the section);
 //! - [`schafer_turek`]: the 3D-1Z cylinder benchmark's multipatch mesh and measurements;
 //! - [`verify`]: the verification checks (`fluid-proc verify`, `valsalva verify fluid-*`).
 #![deny(missing_docs)]
@@ -23,6 +24,7 @@
 
 pub mod mesh_motion;
 pub mod participant;
+pub mod sampling;
 pub mod schafer_turek;
 pub mod solver;
 pub mod verify;

@@ -38,6 +38,16 @@
 //! # beta_tan = 200.0
 //! # multiplier = "lambda"                # the coupler's λ field (optional)
 //! # allow_outside = false
+//! # wss = ["lumen"]                      # faces whose wall shear stress is written
+//! # [[participant.params.probe]]         # a named point: <name>_pressure, <name>_velocity_x|y|z
+//! # name = "sinus"                       # recorded every step
+//! # x = [0.0, 0.0, 2.5]
+//! # [[participant.params.plane]]         # a cutting plane: <name>_flow_rate every step,
+//! # name = "mid"                         # the velocity on its grid at output steps
+//! # origin = [0.0, 0.0, 2.5]
+//! # normal = [0.0, 0.0, 1.0]
+//! # half_width = 0.55                    # cm; the square grid must cover the section
+//! # samples = 41                         # points per side
 //! ```
 //! Inputs: each pressure boundary's `input` (one value, dyn/cm², at n + αf); with `immersed`,
 //! `qp_position`, `qp_velocity`, `qp_normal` (3 per point), `qp_weight` (1 per point) and the
@@ -45,7 +55,10 @@
 //! `<face>_flow_rate` (outward, cm³/s) and
 //! `<face>_pressure` (the pressure applied there, dyn/cm²) of every traction face, and
 //! `qp_fluid_velocity` (3 per immersed point). Results: `fluid.h5`/`fluid.xdmf` with velocity
-//! and pressure. The walls are rigid here (mesh motion from the artery arrives with the coupled
+//! and pressure; with `wss`, `fluid_wss.h5`/`.xdmf` (the wall shear stress vector and its
+//! magnitude on those faces, dyn/cm²); per plane `fluid_plane_<name>.h5`/`.xdmf` (velocity on
+//! the grid points inside the lumen). Per accepted step the run's history gains the probes'
+//! pressure and velocity and the planes' flow rates. The walls are rigid here (mesh motion from the artery arrives with the coupled
 //! valve runs).
 
 use std::path::PathBuf;
@@ -57,7 +70,8 @@ use protocol::{Inputs, Outputs, SolverResult, Subsolver};
 use serde::Deserialize;
 
 use crate::FluidError;
-use crate::solver::{FluidSolver, FluidState, Immersed, NewtonParams, Outlet, Rcr};
+use crate::sampling::{Plane, PlaneSampler};
+use crate::solver::{FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr};
 use crate::verify::pipe;
 use crate::vms::{Fluid, Stabilization};
 
@@ -84,6 +98,46 @@ pub struct Params {
     pub boundary: Vec<BoundarySpec>,
     /// An immersed shell.
     pub immersed: Option<ImmersedSpec>,
+    /// Faces whose wall shear stress is written (`fluid_wss.h5`/`.xdmf`).
+    #[serde(default)]
+    pub wss: Vec<String>,
+    /// Named points whose pressure and velocity are recorded every step.
+    #[serde(default)]
+    pub probe: Vec<ProbeSpec>,
+    /// Named cutting planes: flow rate every step, velocity at output steps.
+    #[serde(default)]
+    pub plane: Vec<PlaneSpec>,
+}
+
+/// A named point.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// The name (quantities `<name>_pressure`, `<name>_velocity_x` …).
+    pub name: String,
+    /// Position, cm.
+    pub x: [f64; 3],
+}
+
+/// A named cutting plane (see [`crate::sampling`]).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneSpec {
+    /// The name (quantity `<name>_flow_rate`, files `fluid_plane_<name>.*`).
+    pub name: String,
+    /// Centre, cm.
+    pub origin: [f64; 3],
+    /// Normal (direction of positive flow).
+    pub normal: [f64; 3],
+    /// Half the side of the square grid, cm.
+    pub half_width: f64,
+    /// Points per side.
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+}
+
+fn default_samples() -> usize {
+    41
 }
 
 fn one() -> f64 {
@@ -216,6 +270,10 @@ pub struct FluidParticipant {
     accepted: Option<FluidState>,
     out_dir: PathBuf,
     writer: Option<(Tessellation, XdmfWriter)>,
+    wss_writer: Option<(Tessellation, XdmfWriter)>,
+    planes: Vec<(String, PlaneSampler, Option<XdmfWriter>)>,
+    /// Probes by name and basis row.
+    probes: Vec<(String, PointRow)>,
     last_newton: usize,
 }
 
@@ -235,6 +293,9 @@ impl FluidParticipant {
             accepted: None,
             out_dir: PathBuf::from(&cfg.out_dir),
             writer: None,
+            wss_writer: None,
+            planes: Vec::new(),
+            probes: Vec::new(),
             last_newton: 0,
         })
     }
@@ -434,6 +495,44 @@ impl FluidParticipant {
                 len: Some(len),
             });
         }
+        for (k, face) in self.params.wss.iter().enumerate() {
+            if s.mesh().boundary(face).is_err() {
+                return Err(FluidError::parameter(
+                    &format!("wss[{k}]"),
+                    format!(
+                        "no face `{face}` (faces: {:?})",
+                        s.mesh().boundaries().keys().collect::<Vec<_>>()
+                    ),
+                )
+                .into());
+            }
+        }
+        self.probes.clear();
+        for (k, p) in self.params.probe.iter().enumerate() {
+            let row = s.point_row(p.x).ok_or_else(|| {
+                FluidError::parameter(
+                    &format!("probe[{k}].x"),
+                    format!("{:?} lies outside the fluid mesh", p.x),
+                )
+            })?;
+            self.probes.push((p.name.clone(), row));
+        }
+        self.planes.clear();
+        for (k, p) in self.params.plane.iter().enumerate() {
+            let plane = Plane {
+                origin: p.origin,
+                normal: p.normal,
+                half_width: p.half_width,
+                samples: p.samples,
+            };
+            let sampler = PlaneSampler::new(&mut s, plane).map_err(|e| match e {
+                FluidError::Parameter { field, detail } => {
+                    FluidError::parameter(&field.replace("plane", &format!("plane[{k}]")), detail)
+                }
+                e => e,
+            })?;
+            self.planes.push((p.name.clone(), sampler, None));
+        }
         self.accepted = Some(s.save());
         self.solver = Some(s);
         Ok(decl)
@@ -523,6 +622,57 @@ impl FluidParticipant {
         tess.sample(&u, 3, &mut us);
         tess.sample(&p, 1, &mut ps);
         w.write_step(t, None, &[("velocity", 3, &us), ("pressure", 1, &ps)])?;
+        // Wall shear stress on the named faces (their sum where faces share control points
+        // would double count: each face's projection is kept where it is non-zero).
+        if !self.params.wss.is_empty() {
+            if self.wss_writer.is_none() {
+                let (mut surfaces, mut numbering) = (Vec::new(), Vec::new());
+                for face in &self.params.wss {
+                    let (sf, nb) = s.mesh().boundary_surfaces(face)?;
+                    surfaces.extend(sf);
+                    numbering.extend(nb);
+                }
+                let tess = Tessellation::surface(&surfaces, &numbering, 2);
+                let (pts, _) = s.mesh().global_points();
+                let geom = tess.sample_points(&pts);
+                let w = XdmfWriter::create(&self.out_dir, "fluid_wss", &tess, &geom)?;
+                self.wss_writer = Some((tess, w));
+            }
+            let mut tau = vec![0.0; 3 * s.mesh().num_global()];
+            for face in &self.params.wss {
+                let tf = s.wall_shear_stress_of(face, st)?;
+                for (a, b) in tau.chunks_mut(3).zip(tf.chunks(3)) {
+                    if b.iter().any(|v| *v != 0.0) {
+                        a.copy_from_slice(b);
+                    }
+                }
+            }
+            let (tess, w) = self.wss_writer.as_mut().expect("created");
+            let mut ts = Vec::new();
+            tess.sample(&tau, 3, &mut ts);
+            let mag: Vec<f64> = ts
+                .chunks(3)
+                .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
+                .collect();
+            w.write_step(t, None, &[("wss", 3, &ts), ("wss_magnitude", 1, &mag)])?;
+        }
+        for (name, sampler, writer) in &mut self.planes {
+            if writer.is_none() {
+                let geom: Vec<f64> = sampler.points().iter().flatten().copied().collect();
+                *writer = Some(XdmfWriter::create(
+                    &self.out_dir,
+                    &format!("fluid_plane_{name}"),
+                    sampler.tessellation(),
+                    &geom,
+                )?);
+            }
+            let mut us = Vec::new();
+            sampler.tessellation().sample(&u, 3, &mut us);
+            writer
+                .as_mut()
+                .expect("created")
+                .write_step(t, None, &[("velocity", 3, &us)])?;
+        }
         Ok(())
     }
 }
@@ -611,6 +761,24 @@ impl Subsolver for FluidParticipant {
             q.push(Quantity {
                 name: format!("{face}_flow_rate"),
                 value: s.flow_rate(face)?,
+            });
+        }
+        for (name, row) in &self.probes {
+            q.push(Quantity {
+                name: format!("{name}_pressure"),
+                value: row.interpolate(s.state(), 4, 3),
+            });
+            for (c, axis) in ["x", "y", "z"].iter().enumerate() {
+                q.push(Quantity {
+                    name: format!("{name}_velocity_{axis}"),
+                    value: row.interpolate(s.state(), 4, c),
+                });
+            }
+        }
+        for (name, sampler, _) in &self.planes {
+            q.push(Quantity {
+                name: format!("{name}_flow_rate"),
+                value: sampler.flow_rate(s.state()),
             });
         }
         if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)

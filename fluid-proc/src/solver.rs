@@ -762,6 +762,47 @@ impl FluidSolver {
         Ok(f)
     }
 
+    /// Wall shear stress (dyn/cm²) on the named boundary for the coefficients `up`: the
+    /// tangential part of the traction the fluid exerts on the wall,
+    /// τ = −[μ(∇u + ∇uᵀ)n − ((μ(∇u + ∇uᵀ)n)·n) n] with n out of the fluid (for Poiseuille
+    /// flow 4μQ/(πR³) along the flow), projected onto the face's control points by the
+    /// row-sum-lumped L² projection τ_A = ∫ N_A τ dΓ / ∫ N_A dΓ (exact for constants). Returns
+    /// 3 values per global control point, zero off the face.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn wall_shear_stress_of(&self, name: &str, up: &[f64]) -> Result<Vec<f64>, FluidError> {
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let nn = self.mesh.num_global();
+        let mu = self.fluid.viscosity;
+        let (mut tau, mut mass) = (vec![0.0; 3 * nn], vec![0.0; nn]);
+        self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
+            let n = ev.normal(q);
+            let g: [[f64; 3]; 3] = std::array::from_fn(|c| ev.interpolate_gradient(q, up, 4, c));
+            let t: [f64; 3] =
+                std::array::from_fn(|i| (0..3).map(|j| mu * (g[i][j] + g[j][i]) * n[j]).sum());
+            let tn = t[0] * n[0] + t[1] * n[1] + t[2] * n[2];
+            let dx = ev.dx(q);
+            for (&a, &na) in ev.nodes().iter().zip(ev.values(q)) {
+                mass[a] += na * dx;
+                for i in 0..3 {
+                    tau[3 * a + i] -= na * dx * (t[i] - tn * n[i]);
+                }
+            }
+        });
+        for (a, m) in mass.iter().enumerate() {
+            if *m > 0.0 {
+                for i in 0..3 {
+                    tau[3 * a + i] /= m;
+                }
+            }
+        }
+        Ok(tau)
+    }
+
     fn flow_rate_faces(&self, faces: &[(PatchFace, Element)], up: &[f64]) -> f64 {
         let mut q = 0.0;
         self.for_face_points(faces, |ev, k| {

@@ -14,6 +14,7 @@ use std::fmt;
 
 use crate::curve::NurbsCurve;
 use crate::knots::{IgaError, KnotVector};
+use crate::surface::NurbsSurface;
 use crate::volume::NurbsVolume;
 
 /// One of the six faces of a patch.
@@ -308,6 +309,37 @@ impl Multipatch {
         out.sort_unstable();
         out.dedup();
         Ok(out)
+    }
+
+    /// The faces of boundary `name` as surface patches (u, v the face's free directions in
+    /// increasing order, as in [`face_points`]) with the global index of each of their control
+    /// points: what [`crate::output::Tessellation::surface`] samples boundary fields on.
+    ///
+    /// # Errors
+    /// [`IgaError::Boundary`].
+    pub fn boundary_surfaces(
+        &self,
+        name: &str,
+    ) -> Result<(Vec<NurbsSurface<3>>, Vec<Vec<usize>>), IgaError> {
+        let mut surfaces = Vec::new();
+        let mut numbering = Vec::new();
+        for pf in self.boundary(name)? {
+            let v = &self.patches[pf.patch];
+            let n = v.num_basis();
+            let local = face_points(n, pf.face);
+            let (a, b) = ((pf.face.dir + 1) % 3, (pf.face.dir + 2) % 3);
+            let (a, b) = (a.min(b), a.max(b));
+            let pts = local.iter().map(|&i| v.points()[i]).collect();
+            let ws = local.iter().map(|&i| v.weights()[i]).collect();
+            surfaces.push(NurbsSurface::new(
+                v.knots()[a].clone(),
+                v.knots()[b].clone(),
+                pts,
+                ws,
+            )?);
+            numbering.push(local.iter().map(|&i| self.global[pf.patch][i]).collect());
+        }
+        Ok((surfaces, numbering))
     }
 
     /// Global control points (the geometry's coefficients) and weights, one per global index.
@@ -734,6 +766,34 @@ mod tests {
         );
         let exact = pi * ((radius + 0.2).powi(2) - radius * radius) * length;
         assert!((wall / exact - 1.0).abs() < 1e-6, "{wall}");
+    }
+
+    #[test]
+    fn boundary_surfaces_lie_on_the_boundary() {
+        let c = ogrid_cylinder(0.7, 2.0, 0.45, None).refined(2, 2).unwrap();
+        let (surfaces, numbering) = c.boundary_surfaces("lumen").unwrap();
+        assert_eq!(surfaces.len(), 4);
+        let (x, _) = c.global_points();
+        for (s, g) in surfaces.iter().zip(&numbering) {
+            // Control points are those of the global numbering …
+            for (p, &i) in s.points().iter().zip(g) {
+                assert!(
+                    (0..3).all(|d| (p[d] - x[i][d]).abs() < 1e-14),
+                    "{p:?} {:?}",
+                    x[i]
+                );
+            }
+            // … and the surface lies on the cylinder r = 0.7.
+            let (ku, kv) = s.knot_vectors();
+            let mut e = s.workspace(0);
+            for k in 0..20 {
+                let t = (k as f64 + 0.5) / 20.0;
+                let u = ku.domain().0 + t * (ku.domain().1 - ku.domain().0);
+                let v = kv.domain().0 + (1.0 - t) * (kv.domain().1 - kv.domain().0);
+                let y = s.point_with(u, v, &mut e);
+                assert!((y[0].hypot(y[1]) - 0.7).abs() < 1e-13, "{y:?}");
+            }
+        }
     }
 
     #[test]

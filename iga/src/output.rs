@@ -204,6 +204,39 @@ impl Tessellation {
         t
     }
 
+    /// A tessellation from explicit sample rows (global indices and basis values of each
+    /// point, e.g. of points located in a mesh; an empty row samples to zero) and cells
+    /// (flat, `kind`'s node count per cell, 0-based point indices).
+    ///
+    /// # Panics
+    /// If a row's indices and values differ in length, or a cell is incomplete or names a
+    /// point that does not exist.
+    pub fn from_rows(kind: CellKind, rows: &[(Vec<usize>, Vec<f64>)], cells: Vec<i64>) -> Self {
+        assert!(
+            cells.len().is_multiple_of(kind.nodes()),
+            "whole cells of {} nodes",
+            kind.nodes()
+        );
+        assert!(
+            cells.iter().all(|&c| c >= 0 && (c as usize) < rows.len()),
+            "cells name existing points"
+        );
+        let mut t = Self {
+            kind,
+            row_ptr: vec![0],
+            nodes: Vec::new(),
+            values: Vec::new(),
+            cells,
+        };
+        for (nodes, values) in rows {
+            assert_eq!(nodes.len(), values.len(), "one value per index");
+            t.nodes.extend(nodes.iter().map(|&a| a as u32));
+            t.values.extend_from_slice(values);
+            t.row_ptr.push(t.nodes.len());
+        }
+        t
+    }
+
     /// Number of sample points.
     pub fn num_points(&self) -> usize {
         self.row_ptr.len() - 1

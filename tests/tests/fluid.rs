@@ -10,24 +10,12 @@ use valsalva_tests::*;
 /// with 2 × 2 elements per patch across; entrance and resolution add ≈ 20 % to its own
 /// resistance, 6 % of the total; `fluid-proc verify resistance` checks 1 % on a longer, finer
 /// pipe).
-#[test]
-fn pressure_driven_pipe_reaches_the_resistance_flow() {
+/// The case's 100 steps taken by the library in this process; returns the solver and the
+/// outlet flow at n + αf of the last step (what the coupled run reports).
+fn library_run() -> (fluid_proc::solver::FluidSolver, f64) {
     use fluid_proc::solver::FluidSolver;
     use fluid_proc::vms::{Fluid, Stabilization};
-    let dir = scratch("fluid-resistance");
-    let out = dir.join("out");
-    let o = valsalva()
-        .arg("run")
-        .arg(repo().join("cases/fluid/pipe-resistance.toml"))
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let q = last_field_value(&out, "fluid", "outlet_flow_rate");
-    let (mu, radius, length, r, p_in) = (0.03, 0.5, 1.0, 20.0, 2.0);
-    // The same run in the library.
+    let (radius, length, r, p_in) = (0.5, 1.0, 20.0, 2.0);
     let mut s = FluidSolver::new(
         fluid_proc::verify::pipe(radius, length, 2, 4),
         Fluid::BLOOD,
@@ -52,6 +40,25 @@ fn pressure_driven_pipe_reaches_the_resistance_flow() {
         q_lib = q_prev + ga.alpha_f * (q_next - q_prev);
         q_prev = q_next;
     }
+    (s, q_lib)
+}
+
+#[test]
+fn pressure_driven_pipe_reaches_the_resistance_flow() {
+    let dir = scratch("fluid-resistance");
+    let out = dir.join("out");
+    let o = valsalva()
+        .arg("run")
+        .arg(repo().join("cases/fluid/pipe-resistance.toml"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let q = last_field_value(&out, "fluid", "outlet_flow_rate");
+    let (mu, radius, length, r, p_in) = (0.03, 0.5, 1.0, 20.0, 2.0);
+    let (_, q_lib) = library_run();
     assert!(
         (q / q_lib - 1.0).abs() < 1e-9,
         "coupled {q} vs library {q_lib}"
@@ -82,6 +89,119 @@ fn bad_fluid_parameters_are_refused_at_check_with_the_field_named() {
         assert!(good.contains(from), "{from}");
         let bad = good.replacen(from, to, 1);
         let o = run_case(&dir, &bad, "check");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{from} → {to}: {err}");
+        assert!(err.contains(field), "{from} → {to}: {err}");
+    }
+}
+
+/// The pipe-resistance case with the outputs a user reads off a run: a probe on the axis, a
+/// cutting plane at mid-length and the wall shear stress of the lumen.
+fn with_outputs(case: &str) -> String {
+    let anchor = "output_every = 25\n";
+    assert!(case.contains(anchor));
+    case.replacen(
+        anchor,
+        "output_every = 25\nwss = [\"lumen\"]\n\
+         [[participant.params.probe]]\nname = \"axis\"\nx = [0.0, 0.0, 0.5]\n\
+         [[participant.params.plane]]\nname = \"mid\"\norigin = [0.0, 0.0, 0.5]\n\
+         normal = [0.0, 0.0, 1.0]\nhalf_width = 0.55\nsamples = 41\n",
+        1,
+    )
+}
+
+/// The run's probe, plane and wall-shear outputs against what the flow must give: the plane's
+/// flow rate equals the outlet's (mass conservation, within the 41-point grid's quadrature
+/// and the scheme's mass error, 1e-3); the axis pressure at mid-length equals the outlet
+/// pressure R Q plus half the pipe's Poiseuille drop (within 3 %: entrance flow); the wall
+/// shear stress written is the library's for the same steps.
+#[test]
+fn probes_planes_and_wall_shear_stress_are_recorded() {
+    let good = std::fs::read_to_string(repo().join("cases/fluid/pipe-resistance.toml")).unwrap();
+    let dir = scratch("fluid-outputs");
+    let o = run_case(&dir, &with_outputs(&good), "run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("out");
+    let sum = summary(&out);
+    let last = |k: &str| -> f64 {
+        sum["series"][k]
+            .as_array()
+            .unwrap_or_else(|| panic!("series {k}"))
+            .last()
+            .unwrap()
+            .as_f64()
+            .unwrap()
+    };
+    let q = last("fluid.outlet_flow_rate");
+    let q_plane = last("fluid.mid_flow_rate");
+    assert!(
+        (q_plane / q - 1.0).abs() < 1e-3,
+        "plane {q_plane} vs outlet {q}"
+    );
+    let (mu, radius, length, r) = (0.03, 0.5, 1.0, 20.0);
+    let pi = std::f64::consts::PI;
+    let r_pipe = 8.0 * mu * length / (pi * f64::powi(radius, 4));
+    let p_mid = q * (r + r_pipe / 2.0);
+    let p = last("fluid.axis_pressure");
+    assert!(
+        (p / p_mid - 1.0).abs() < 3e-2,
+        "axis pressure {p} vs {p_mid}"
+    );
+    assert!(last("fluid.axis_velocity_x").abs() < 1e-6 * last("fluid.axis_velocity_z"));
+    // Wall shear stress, last written step (t = 0.5 s): the library's field of the same
+    // steps, sampled alike (the formula itself is checked on developed Poiseuille flow in
+    // `fluid-proc`, 1 %; here the pipe is two radii long with a pressure inlet, so the flow
+    // is still developing and the wall shear 16 % above 4μQ/(πR³) at mid-length).
+    let f = hdf5::File::open(out.join("fluid_wss.h5")).unwrap();
+    let steps = f.group("/fields/wss").unwrap().member_names().unwrap();
+    let last_step = steps
+        .iter()
+        .max_by_key(|s| s.parse::<usize>().unwrap_or(0))
+        .unwrap();
+    let got: Vec<f64> = f
+        .dataset(&format!("/fields/wss/{last_step}"))
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let (lib, _) = library_run();
+    let tau = lib.wall_shear_stress_of("lumen", lib.state()).unwrap();
+    let (surfaces, numbering) = lib.mesh().boundary_surfaces("lumen").unwrap();
+    let tess = iga::output::Tessellation::surface(&surfaces, &numbering, 2);
+    let mut want = Vec::new();
+    tess.sample(&tau, 3, &mut want);
+    assert_eq!(got.len(), want.len());
+    let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let worst = got
+        .iter()
+        .zip(&want)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        worst < 1e-9 * scale,
+        "WSS differs by {worst:e} (scale {scale:e})"
+    );
+    let exact = 4.0 * mu * q / (pi * radius.powi(3));
+    assert!(scale > exact && scale < 2.0 * exact, "{scale} vs {exact}");
+    assert!(out.join("fluid_plane_mid.xdmf").is_file());
+}
+
+/// A probe outside the lumen and a plane that misses it are refused at check, field named.
+#[test]
+fn probes_and_planes_outside_the_lumen_are_refused_at_check() {
+    let good = with_outputs(
+        &std::fs::read_to_string(repo().join("cases/fluid/pipe-resistance.toml")).unwrap(),
+    );
+    let dir = scratch("fluid-outputs-check");
+    for (from, to, field) in [
+        ("x = [0.0, 0.0, 0.5]", "x = [0.0, 0.9, 0.5]", "probe[0].x"),
+        (
+            "origin = [0.0, 0.0, 0.5]",
+            "origin = [0.0, 0.0, 7.0]",
+            "plane[0]",
+        ),
+        ("wss = [\"lumen\"]", "wss = [\"wall\"]", "wss[0]"),
+    ] {
+        assert!(good.contains(from), "{from}");
+        let o = run_case(&dir, &good.replacen(from, to, 1), "check");
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{from} → {to}: {err}");
         assert!(err.contains(field), "{from} → {to}: {err}");
