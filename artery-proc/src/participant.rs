@@ -31,7 +31,9 @@
 //! `lumen_force` (consistent nodal forces on the lumen nodes, 3 per node, dyn) and, with
 //! `attachment = [[x, y, z], …]` points inside the wall, `attachment_force` (penalty reactions
 //! of the leaflets there, 3 per point, dyn). Outputs also `attachment_displacement`. Outputs at
-//! n+αf: `lumen_displacement`, `lumen_velocity` (3 per lumen node), `lumen_stretch` (mean
+//! n+αf: `lumen_displacement`, `lumen_velocity` (3 per lumen node), `lumen_reference` (the
+//! lumen nodes' reference positions, constant: how a conforming fluid matches its wall
+//! nodes to these), `lumen_stretch` (mean
 //! of |x|/|X| over the lumen control points, distances from the z axis: the circumferential
 //! stretch of a tube, exact for an axisymmetric state). Results: `artery.h5`/`artery.xdmf` with
 //! displacement, velocity, von Mises and principal Cauchy stresses (quadrature-point values
@@ -357,6 +359,11 @@ impl ArteryParticipant {
                         }
                     }
                 }
+                "lumen_reference" => {
+                    for (j, &g) in self.lumen_nodes.iter().enumerate() {
+                        out[3 * j..3 * j + 3].copy_from_slice(&pts[g]);
+                    }
+                }
                 "lumen_stretch" => {
                     let mut s = 0.0;
                     for &g in &self.lumen_nodes {
@@ -496,12 +503,12 @@ impl ArteryParticipant {
         }
         for name in &cfg.outputs {
             let len = match name.as_str() {
-                "lumen_displacement" | "lumen_velocity" => nl,
+                "lumen_displacement" | "lumen_velocity" | "lumen_reference" => nl,
                 "lumen_stretch" => 1,
                 "attachment_displacement" if na > 0 => na,
                 other => {
                     return Err(format!(
-                        "artery: output `{other}` is not one it writes (lumen_displacement, lumen_velocity, lumen_stretch)"
+                        "artery: output `{other}` is not one it writes (lumen_displacement, lumen_velocity, lumen_reference, lumen_stretch)"
                     )
                     .into());
                 }

@@ -48,6 +48,9 @@
 //! # normal = [0.0, 0.0, 1.0]
 //! # half_width = 0.55                    # cm; the square grid must cover the section
 //! # samples = 41                         # points per side
+//! # [participant.params.wall]            # a wall moved by the artery (conforming)
+//! # face = "lumen"                       # reads lumen_reference, lumen_displacement,
+//! # stiffening = 1.0                     # lumen_velocity; may write lumen_force
 //! ```
 //! Inputs: each pressure boundary's `input` (one value, dyn/cm², at n + αf); with `immersed`,
 //! `qp_position`, `qp_velocity`, `qp_normal` (3 per point), `qp_weight` (1 per point) and the
@@ -58,7 +61,17 @@
 //! and pressure; with `wss`, `fluid_wss.h5`/`.xdmf` (the wall shear stress vector and its
 //! magnitude on those faces, dyn/cm²); per plane `fluid_plane_<name>.h5`/`.xdmf` (velocity on
 //! the grid points inside the lumen). Per accepted step the run's history gains the probes'
-//! pressure and velocity and the planes' flow rates. The walls are rigid here (mesh motion from the artery arrives with the coupled
+//! pressure and velocity and the planes' flow rates.
+//!
+//! With `wall`, the artery's lumen nodes are the fluid's wall control points: they are matched
+//! once by `lumen_reference` (any order; a node without a partner within 1e-8 of the mesh size
+//! is an error naming it), the wall displacement at n + αf moves the mesh through
+//! [`MeshMotion`] (Jacobian-stiffened elasticity, the wall given, the rest free), the wall
+//! velocity both moves it (the same linear problem) and is the fluid's no-slip datum
+//! (u_{n+αf} = v on the wall), and `lumen_force` returns the consistent nodal force of the
+//! fluid on those nodes at n + αf ([`FluidSolver::boundary_nodal_forces`]; zero at t = 0).
+//! Probes and planes are located once, in the reference mesh: on a moving mesh they follow
+//! the mesh's points. The walls are rigid here (mesh motion from the artery arrives with the coupled
 //! valve runs).
 
 use std::path::PathBuf;
@@ -70,6 +83,7 @@ use protocol::{Inputs, Outputs, SolverResult, Subsolver};
 use serde::Deserialize;
 
 use crate::FluidError;
+use crate::mesh_motion::MeshMotion;
 use crate::sampling::{Plane, PlaneSampler};
 use crate::solver::{FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr};
 use crate::verify::pipe;
@@ -107,6 +121,92 @@ pub struct Params {
     /// Named cutting planes: flow rate every step, velocity at output steps.
     #[serde(default)]
     pub plane: Vec<PlaneSpec>,
+    /// A moving wall driven by a conforming solid (the artery).
+    pub wall: Option<WallSpec>,
+}
+
+/// The wall the artery moves: its lumen nodes are the fluid's wall control points
+/// (a conforming interface), matched once by their reference positions.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallSpec {
+    /// The fluid's face on the wall.
+    #[serde(default = "lumen")]
+    pub face: String,
+    /// Jacobian stiffening exponent χ of the mesh motion.
+    #[serde(default = "one")]
+    pub stiffening: f64,
+}
+
+fn lumen() -> String {
+    "lumen".into()
+}
+
+/// The wall's fields: inputs (3 per wall node, the solid's order, at n + αf) and the output.
+pub const WALL_INPUTS: [&str; 3] = ["lumen_reference", "lumen_displacement", "lumen_velocity"];
+/// The consistent force of the fluid on the wall nodes (dyn, 3 per node, the solid's order).
+pub const WALL_FORCE: &str = "lumen_force";
+
+/// The moving wall's state.
+struct Wall {
+    motion: MeshMotion,
+    /// The fluid's wall control points (sorted global indices).
+    nodes: Vec<usize>,
+    /// Reference control points of the whole mesh.
+    reference: Vec<[f64; 3]>,
+    /// perm[j]: the index into `nodes` of the solid's lumen node j (once matched).
+    perm: Option<Vec<usize>>,
+}
+
+impl Wall {
+    /// Matches the solid's reference positions to the wall nodes (within 1e-8 of the mesh
+    /// size), or says which node has no partner.
+    fn match_reference(&mut self, pos: &[f64]) -> Result<(), FluidError> {
+        if pos.len() != 3 * self.nodes.len() {
+            return Err(FluidError::parameter(
+                "wall",
+                format!(
+                    "the solid sends {} lumen nodes, the fluid's wall has {} control points: the interface is not conforming",
+                    pos.len() / 3,
+                    self.nodes.len()
+                ),
+            ));
+        }
+        let (lo, hi) = self.reference.iter().fold(
+            ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(lo, hi), x| {
+                (
+                    std::array::from_fn(|d| lo[d].min(x[d])),
+                    std::array::from_fn(|d| hi[d].max(x[d])),
+                )
+            },
+        );
+        let tol = 1e-8 * (0..3).map(|d| hi[d] - lo[d]).fold(0.0, f64::max);
+        let mut by_x: Vec<usize> = (0..self.nodes.len()).collect();
+        let xw = |k: usize| self.reference[self.nodes[k]];
+        by_x.sort_by(|&a, &b| xw(a)[0].total_cmp(&xw(b)[0]));
+        let mut perm = Vec::with_capacity(self.nodes.len());
+        let mut used = vec![false; self.nodes.len()];
+        for (j, p) in pos.chunks(3).enumerate() {
+            let start = by_x.partition_point(|&k| xw(k)[0] < p[0] - tol);
+            let found = by_x[start..]
+                .iter()
+                .take_while(|&&k| xw(k)[0] <= p[0] + tol)
+                .find(|&&k| !used[k] && (0..3).all(|d| (xw(k)[d] - p[d]).abs() <= tol));
+            let Some(&k) = found else {
+                return Err(FluidError::parameter(
+                    "wall",
+                    format!(
+                        "the solid's lumen node {j} at {p:?} matches no wall control point of the fluid within {tol:.1e} cm: the interface is not conforming"
+                    ),
+                ));
+            };
+            used[k] = true;
+            perm.push(k);
+        }
+        self.perm = Some(perm);
+        Ok(())
+    }
 }
 
 /// A named point.
@@ -274,6 +374,7 @@ pub struct FluidParticipant {
     planes: Vec<(String, PlaneSampler, Option<XdmfWriter>)>,
     /// Probes by name and basis row.
     probes: Vec<(String, PointRow)>,
+    wall: Option<Wall>,
     last_newton: usize,
 }
 
@@ -296,6 +397,7 @@ impl FluidParticipant {
             wss_writer: None,
             planes: Vec::new(),
             probes: Vec::new(),
+            wall: None,
             last_newton: 0,
         })
     }
@@ -451,10 +553,52 @@ impl FluidParticipant {
             }
         }
         let np = self.params.immersed.as_ref().map_or(0, |i| i.points);
+        self.wall = match &self.params.wall {
+            Some(w) => {
+                let nodes = s.mesh().boundary_nodes(&w.face).map_err(|_| {
+                    FluidError::parameter(
+                        "wall.face",
+                        format!(
+                            "no face `{}` (faces: {:?})",
+                            w.face,
+                            s.mesh().boundaries().keys().collect::<Vec<_>>()
+                        ),
+                    )
+                })?;
+                if !(w.stiffening.is_finite() && w.stiffening >= 0.0) {
+                    return Err(FluidError::parameter(
+                        "wall.stiffening",
+                        format!("must be finite and ≥ 0, got {}", w.stiffening),
+                    )
+                    .into());
+                }
+                let motion = MeshMotion::new(s.mesh(), &[w.face.as_str()], w.stiffening)?;
+                let (reference, _) = s.mesh().global_points();
+                Some(Wall {
+                    motion,
+                    nodes,
+                    reference,
+                    perm: None,
+                })
+            }
+            None => None,
+        };
+        let nw = self.wall.as_ref().map_or(0, |w| w.nodes.len());
+        if nw > 0 {
+            for f in WALL_INPUTS {
+                if !cfg.inputs.iter().any(|i| i == f) {
+                    return Err(
+                        format!("fluid: with `wall` it reads `{f}` (add it to `reads`)").into(),
+                    );
+                }
+            }
+        }
         let mut decl = Vec::new();
         for name in &cfg.inputs {
             let len = if self.pressure_inputs.iter().any(|(f, _)| f == name) {
                 1
+            } else if WALL_INPUTS.contains(&name.as_str()) && nw > 0 {
+                3 * nw
             } else {
                 match (name.as_str(), &self.params.immersed) {
                     ("qp_position" | "qp_velocity" | "qp_normal", Some(_)) => 3 * np,
@@ -463,7 +607,8 @@ impl FluidParticipant {
                     (other, _) => {
                         return Err(format!(
                             "fluid: input `{other}` is not one it reads (the `input` of a pressure boundary; \
-                             qp_position, qp_velocity, qp_normal, qp_weight and the multiplier with `immersed`)"
+                             qp_position, qp_velocity, qp_normal, qp_weight and the multiplier with `immersed`; \
+                             lumen_reference, lumen_displacement, lumen_velocity with `wall`)"
                         )
                         .into());
                     }
@@ -483,6 +628,8 @@ impl FluidParticipant {
                 1
             } else if name == "qp_fluid_velocity" && np > 0 {
                 3 * np
+            } else if name == WALL_FORCE && nw > 0 {
+                3 * nw
             } else {
                 return Err(format!(
                     "fluid: output `{name}` is not one it writes (<face>_flow_rate and <face>_pressure of the traction faces {:?}; qp_fluid_velocity with `immersed`)",
@@ -565,6 +712,19 @@ impl FluidParticipant {
         for k in 0..outputs.len() {
             let name = outputs.name(k).to_string();
             let out = outputs.at(k);
+            if name == WALL_FORCE {
+                let w = self.wall.as_ref().expect("declared with a wall");
+                out.iter_mut().for_each(|v| *v = 0.0);
+                // Zero before the first step (the wall nodes are matched then).
+                if let (Some(perm), Some(_)) = (&w.perm, alpha_f) {
+                    let face = &self.params.wall.as_ref().expect("wall").face;
+                    let (_, f) = s.boundary_nodal_forces(face)?;
+                    for (j, &k) in perm.iter().enumerate() {
+                        out[3 * j..3 * j + 3].copy_from_slice(&f[k]);
+                    }
+                }
+                continue;
+            }
             if name == "qp_fluid_velocity" {
                 if vel.is_empty() {
                     out.iter_mut().for_each(|v| *v = 0.0);
@@ -621,7 +781,15 @@ impl FluidParticipant {
         let (mut us, mut ps) = (Vec::new(), Vec::new());
         tess.sample(&u, 3, &mut us);
         tess.sample(&p, 1, &mut ps);
-        w.write_step(t, None, &[("velocity", 3, &us), ("pressure", 1, &ps)])?;
+        let moved = self.wall.as_ref().map(|_| {
+            let (x, _) = s.mesh().global_points();
+            tess.sample_points(&x)
+        });
+        w.write_step(
+            t,
+            moved.as_deref(),
+            &[("velocity", 3, &us), ("pressure", 1, &ps)],
+        )?;
         // Wall shear stress on the named faces (their sum where faces share control points
         // would double count: each face's projection is kept where it is non-zero).
         if !self.params.wss.is_empty() {
@@ -716,6 +884,45 @@ impl Subsolver for FluidParticipant {
         s.restore(self.accepted.as_ref().expect("initialized"))?;
         for (field, t) in &self.pressure_inputs {
             s.set_pressure(*t, inputs.get(field)?[0]);
+        }
+        if let Some(w) = self.wall.as_mut() {
+            if w.perm.is_none() {
+                w.match_reference(inputs.get(WALL_INPUTS[0])?)?;
+            }
+            let perm = w.perm.as_ref().expect("matched");
+            let (d_in, v_in) = (inputs.get(WALL_INPUTS[1])?, inputs.get(WALL_INPUTS[2])?);
+            let (mut d, mut v) = (vec![[0.0; 3]; perm.len()], vec![[0.0; 3]; perm.len()]);
+            for (j, &k) in perm.iter().enumerate() {
+                d[k] = [d_in[3 * j], d_in[3 * j + 1], d_in[3 * j + 2]];
+                v[k] = [v_in[3 * j], v_in[3 * j + 1], v_in[3 * j + 2]];
+            }
+            // The mesh at n + αf and its velocity (the motion problem is linear: the velocity
+            // field is the motion of the wall velocity).
+            let dm = w.motion.solve(&d)?;
+            let vm = w.motion.solve(&v)?;
+            let x: Vec<[f64; 3]> = w
+                .reference
+                .iter()
+                .zip(&dm)
+                .map(|(x, d)| [x[0] + d[0], x[1] + d[1], x[2] + d[2]])
+                .collect();
+            let vflat: Vec<f64> = vm.iter().flatten().copied().collect();
+            s.set_mesh_motion(&x, &vflat).map_err(|e| {
+                format!(
+                    "fluid at step {}: mesh motion from the wall: {e}",
+                    step.step
+                )
+            })?;
+            // No slip on the moving wall: u_{n+αf} = v, i.e. u_{n+1} = u_n + (v − u_n)/αf.
+            let af = step.alpha.alpha_f;
+            let un = &self.accepted.as_ref().expect("initialized").up;
+            let vals: Vec<[f64; 3]> = w
+                .nodes
+                .iter()
+                .zip(&v)
+                .map(|(&a, v)| std::array::from_fn(|c| un[4 * a + c] + (v[c] - un[4 * a + c]) / af))
+                .collect();
+            s.set_velocity_values(&w.nodes, &vals)?;
         }
         if let Some(spec) = &self.params.immersed {
             let vec3 = |v: &[f64]| v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();

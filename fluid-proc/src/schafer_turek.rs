@@ -305,6 +305,20 @@ mod tests {
         .unwrap();
         s.set_velocity(&["walls", "cylinder"], |_| [0.0; 3])
             .unwrap();
+        // A state holding the data: the volume projection of the profile with the boundary
+        // data imposed on it.
+        s.set_initial(
+            |x| {
+                let (y, z) = (x[1], x[2]);
+                [
+                    16.0 * U_MAX * y * z * (H - y) * (H - z) / H.powi(4),
+                    0.0,
+                    0.0,
+                ]
+            },
+            |_| [0.0; 3],
+        )
+        .unwrap();
         let q = -s.flow_rate("inlet").unwrap();
         let exact = 4.0 * U_MAX * H * H / 9.0;
         assert!((q / exact - 1.0).abs() < 1e-3, "{q} vs {exact}");

@@ -529,8 +529,11 @@ impl FluidSolver {
         self.body_force = f;
     }
 
-    /// Prescribes the velocity `g(x)` on the named boundaries (L²-projected; applied to the
-    /// current state and to every later solve until changed).
+    /// Prescribes the velocity `g(x)` on the named boundaries (L²-projected), the value at
+    /// the new level of every later solve or step until changed. The current state (level n
+    /// of the next step) is left as it is: overwriting it would make the next step see the
+    /// new data at level n as well, i.e. impose them at n + αf and lose the boundary's
+    /// acceleration.
     ///
     /// # Errors
     /// [`FluidError::Parameter`] naming a boundary the mesh does not have.
@@ -565,7 +568,40 @@ impl FluidSolver {
             }
             let dof = 4 * (d / 3) + d % 3;
             self.fixed[dof] = Some(v);
-            self.up[dof] = v;
+        }
+        Ok(())
+    }
+
+    /// Prescribes the velocity coefficients of control points `nodes` directly (the wall
+    /// velocity of a conforming solid, whose control points are the fluid's): values at the
+    /// new level, like every velocity datum.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for lengths that differ, a node out of range or a non-finite
+    /// value.
+    pub fn set_velocity_values(
+        &mut self,
+        nodes: &[usize],
+        values: &[[f64; 3]],
+    ) -> Result<(), FluidError> {
+        let nn = self.mesh.num_global();
+        if nodes.len() != values.len() || nodes.iter().any(|&a| a >= nn) {
+            return Err(FluidError::parameter(
+                "velocity values",
+                format!(
+                    "{} nodes (of {nn}) and {} values",
+                    nodes.len(),
+                    values.len()
+                ),
+            ));
+        }
+        if values.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(FluidError::parameter("velocity values", "non-finite value"));
+        }
+        for (&a, v) in nodes.iter().zip(values) {
+            for c in 0..3 {
+                self.fixed[4 * a + c] = Some(v[c]);
+            }
         }
         Ok(())
     }
@@ -703,6 +739,26 @@ impl FluidSolver {
     /// # Errors
     /// [`FluidError::Parameter`] for an unknown boundary; mesh errors.
     pub fn boundary_force(&self, name: &str) -> Result<[f64; 3], FluidError> {
+        let (_, forces) = self.boundary_nodal_forces(name)?;
+        let mut f = [0.0; 3];
+        for g in forces {
+            for i in 0..3 {
+                f[i] += g[i];
+            }
+        }
+        Ok(f)
+    }
+
+    /// The consistent nodal forces of [`boundary_force`](Self::boundary_force) per control
+    /// point of the named boundary, F_(A,i) = −R_(A,i) (dyn; sorted global indices, forces):
+    /// the traction a conforming solid takes, at the level of the last solve (n + αf).
+    ///
+    /// # Errors
+    /// As [`boundary_force`](Self::boundary_force).
+    pub fn boundary_nodal_forces(
+        &self,
+        name: &str,
+    ) -> Result<(Vec<usize>, Vec<[f64; 3]>), FluidError> {
         let nodes = self
             .mesh
             .boundary_nodes(name)
@@ -724,13 +780,11 @@ impl FluidSolver {
         };
         let mut r = vec![0.0; self.up.len()];
         self.residual(lv, None, &mut r)?;
-        let mut f = [0.0; 3];
-        for a in nodes {
-            for (i, fi) in f.iter_mut().enumerate() {
-                *fi -= r[4 * a + i];
-            }
-        }
-        Ok(f)
+        let forces = nodes
+            .iter()
+            .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
+            .collect();
+        Ok((nodes, forces))
     }
 
     /// The force (dyn) the fluid exerts on the named boundary by quadrature of the traction of
@@ -1640,5 +1694,64 @@ fn gauss_eval(mesh: &Multipatch, patch: usize) -> ElementEval {
 impl From<IgaError> for FluidError {
     fn from(e: IgaError) -> Self {
         FluidError::Mesh(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::pipe;
+
+    /// Mass conservation of a generalized-α step at the level the residual is taken at:
+    /// ∮ u_{n+αf}·n = 0 (the pressure test function 1 annihilates every stabilization term),
+    /// with a radial wall velocity imposed by coefficients and both ends traction-free.
+    #[test]
+    fn a_step_conserves_mass_at_n_plus_alpha_f() {
+        let mut s =
+            FluidSolver::new(pipe(0.5, 1.0, 2, 4), Fluid::BLOOD, Stabilization::default()).unwrap();
+        let wall = s.mesh().boundary_nodes("lumen").unwrap();
+        let (x, _) = s.mesh().global_points();
+        s.add_traction("inlet", 0.0, 0.5).unwrap();
+        s.add_traction("outlet", 0.0, 0.5).unwrap();
+        let af = 2.0 / 3.0;
+        let (am, gamma) = (
+            0.5 * (3.0 - 0.5) / 1.5,
+            0.5 + 0.5 * (3.0 - 0.5) / 1.5 - 2.0 / 3.0,
+        );
+        let mut un = s.state().to_vec();
+        for step in 0..3 {
+            let v = 0.1 * (step + 1) as f64;
+            let vals: Vec<[f64; 3]> = wall
+                .iter()
+                .map(|&a| {
+                    let want = [v * x[a][0] / 0.5, v * x[a][1] / 0.5, 0.0];
+                    std::array::from_fn(|c| un[4 * a + c] + (want[c] - un[4 * a + c]) / af)
+                })
+                .collect();
+            s.set_velocity_values(&wall, &vals).unwrap();
+            s.step(0.005, (am, af, gamma), &NewtonParams::default())
+                .unwrap();
+            let blend: Vec<f64> = un
+                .iter()
+                .zip(s.state())
+                .map(|(a, b)| a + af * (b - a))
+                .collect();
+            let ends = s.flow_rate_of("inlet", &blend).unwrap()
+                + s.flow_rate_of("outlet", &blend).unwrap();
+            let side = s.flow_rate_of("lumen", &blend).unwrap();
+
+            // (Gauss quadrature of the rational circle: 3e-7.)
+            assert!(
+                (side / (v * std::f64::consts::PI) - 1.0).abs() < 1e-6,
+                "{side}"
+            );
+            // Exact up to the Gauss quadrature of the rational geometry (the divergence
+            // theorem between volume and face rules): 3e-6 here.
+            assert!(
+                (ends + side).abs() < 1e-4 * side.abs(),
+                "ends {ends}, wall {side}"
+            );
+            un = s.state().to_vec();
+        }
     }
 }

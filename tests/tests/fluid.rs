@@ -207,3 +207,141 @@ fn probes_and_planes_outside_the_lumen_are_refused_at_check() {
         assert!(err.contains(field), "{from} → {to}: {err}");
     }
 }
+
+/// A wall that breathes: a prescribed "artery" stub sends the lumen nodes' reference
+/// positions (in reverse order, so that the fluid must match them), a uniform radial
+/// displacement a(t) (x, y, 0)/R and its velocity, as the artery would. The fluid moves its
+/// mesh with the wall, imposes no slip on it and returns the wall force. The control net
+/// scaled about the axis is the exact cylinder r = R + a, on which the wall velocity's
+/// normal component is ȧ, so mass conservation demands that the outward flow through both
+/// ends equals −2π(R + a)L ȧ at n + αf; it holds to 1e-4 (measured 5e-6: the divergence
+/// theorem between the volume and face quadratures of the rational geometry). The fluid's
+/// force on the wall opposes the wall's motion and has no axial resultant (symmetry).
+#[test]
+fn a_breathing_wall_moves_the_mesh_and_conserves_mass() {
+    let (radius, length) = (0.5, 1.0);
+    let mesh = fluid_proc::verify::pipe(radius, length, 2, 4);
+    let (x, _) = mesh.global_points();
+    let mut wall = mesh.boundary_nodes("lumen").unwrap();
+    wall.reverse();
+    let list = |f: &dyn Fn(&[f64; 3]) -> [f64; 3]| -> String {
+        wall.iter()
+            .flat_map(|&a| f(&x[a]))
+            .map(|v| format!("{v:e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let n = 3 * wall.len();
+    let reference = list(&|p| *p);
+    let radial = list(&|p| [p[0] / radius, p[1] / radius, 0.0]);
+    let (amp, freq) = (0.02, 2.0);
+    let w = 2.0 * std::f64::consts::PI * freq;
+    let case = format!(
+        r#"[case]
+name = "breathing-pipe"
+[time]
+dt = 0.005
+steps = 40
+rho_inf = 0.5
+
+[[participant]]
+name = "artery"
+role = "artery"
+kind = "prescribed"
+writes = ["lumen_reference", "lumen_displacement", "lumen_velocity"]
+reads = ["inlet_flow_rate", "outlet_flow_rate", "lumen_force"]
+[participant.params.outputs.lumen_reference]
+len = {n}
+value = 1.0
+profile = [{reference}]
+[participant.params.outputs.lumen_displacement]
+len = {n}
+amplitude = {amp}
+frequency = {freq}
+profile = [{radial}]
+[participant.params.outputs.lumen_velocity]
+len = {n}
+amplitude = {va}
+frequency = {freq}
+phase = 1.5707963267948966
+profile = [{radial}]
+
+[[participant]]
+name = "fluid"
+role = "fluid"
+kind = "solver"
+reads = ["lumen_reference", "lumen_displacement", "lumen_velocity"]
+writes = ["inlet_flow_rate", "outlet_flow_rate", "lumen_force"]
+[participant.params]
+density = 1.0
+viscosity = 0.03
+output_every = 20
+[participant.params.mesh]
+radius = {radius}
+length = {length}
+elements = [2, 4]
+[participant.params.wall]
+face = "lumen"
+[[participant.params.boundary]]
+face = "inlet"
+kind = "pressure"
+value = 0.0
+[[participant.params.boundary]]
+face = "outlet"
+kind = "pressure"
+value = 0.0
+
+[coupling]
+max_iterations = 1
+"#,
+        va = amp * w,
+    );
+    let dir = scratch("fluid-breathing");
+    let o = run_case(&dir, &case, "run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("out");
+    let f = hdf5::File::open(out.join("interface.h5")).unwrap();
+    let last_row = |who: &str, field: &str, len: usize| -> Vec<f64> {
+        let v: Vec<f64> = f
+            .dataset(&format!("/fields/{who}/{field}/values"))
+            .unwrap()
+            .read_raw()
+            .unwrap();
+        v[v.len() - len..].to_vec()
+    };
+    let d = last_row("artery", "lumen_displacement", n);
+    let v = last_row("artery", "lumen_velocity", n);
+    // a and ȧ at the last step's n + αf, from a node off the y axis.
+    let j = wall.iter().position(|&a| x[a][0].abs() > 0.1).unwrap();
+    let s = radius / x[wall[j]][0];
+    let (a, adot) = (d[3 * j] * s, v[3 * j] * s);
+    assert!(
+        adot.abs() > 0.3 * amp * w,
+        "ȧ {adot} is near a zero: pick another step"
+    );
+    let q =
+        last_row("fluid", "inlet_flow_rate", 1)[0] + last_row("fluid", "outlet_flow_rate", 1)[0];
+    let want = -2.0 * std::f64::consts::PI * (radius + a) * length * adot;
+    assert!((q / want - 1.0).abs() < 1e-4, "ends {q} vs −dV/dt {want}");
+    // The fluid's force on the wall: its radial resultant opposes the wall velocity (the
+    // pressure that drives the flow through the ends), its axial resultant vanishes.
+    let force = last_row("fluid", "lumen_force", n);
+    let radial_sum: f64 = wall
+        .iter()
+        .enumerate()
+        .map(|(k, &a)| {
+            let r = x[a][0].hypot(x[a][1]);
+            (force[3 * k] * x[a][0] + force[3 * k + 1] * x[a][1]) / r
+        })
+        .sum();
+    let axial_sum: f64 = (0..wall.len()).map(|k| force[3 * k + 2]).sum();
+    assert!(
+        radial_sum * adot < 0.0,
+        "radial force {radial_sum}, ȧ {adot}"
+    );
+    assert!(
+        axial_sum.abs() < 1e-2 * radial_sum.abs(),
+        "axial {axial_sum} vs radial {radial_sum}"
+    );
+    assert!(out.join("fluid.xdmf").is_file());
+}
