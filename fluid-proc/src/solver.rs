@@ -195,7 +195,7 @@ pub struct PointRow {
 }
 
 impl PointRow {
-    /// Σₐ Rₐ c[nodes[a]·nc + comp].
+    /// Σₐ Rₐ `c[nodes[a]·nc + comp]`.
     pub fn interpolate(&self, c: &[f64], nc: usize, comp: usize) -> f64 {
         self.nodes
             .iter()
