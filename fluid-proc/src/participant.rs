@@ -149,6 +149,8 @@ pub const WALL_FORCE: &str = "lumen_force";
 
 /// The moving wall's state.
 struct Wall {
+    /// The fluid's face on the wall.
+    face: String,
     motion: MeshMotion,
     /// The fluid's wall control points (sorted global indices).
     nodes: Vec<usize>,
@@ -555,16 +557,8 @@ impl FluidParticipant {
         let np = self.params.immersed.as_ref().map_or(0, |i| i.points);
         self.wall = match &self.params.wall {
             Some(w) => {
-                let nodes = s.mesh().boundary_nodes(&w.face).map_err(|_| {
-                    FluidError::parameter(
-                        "wall.face",
-                        format!(
-                            "no face `{}` (faces: {:?})",
-                            w.face,
-                            s.mesh().boundaries().keys().collect::<Vec<_>>()
-                        ),
-                    )
-                })?;
+                s.check_boundary("wall.face", &w.face)?;
+                let nodes = s.mesh().boundary_nodes(&w.face)?;
                 if !(w.stiffening.is_finite() && w.stiffening >= 0.0) {
                     return Err(FluidError::parameter(
                         "wall.stiffening",
@@ -575,6 +569,7 @@ impl FluidParticipant {
                 let motion = MeshMotion::new(s.mesh(), &[w.face.as_str()], w.stiffening)?;
                 let (reference, _) = s.mesh().global_points();
                 Some(Wall {
+                    face: w.face.clone(),
                     motion,
                     nodes,
                     reference,
@@ -643,16 +638,7 @@ impl FluidParticipant {
             });
         }
         for (k, face) in self.params.wss.iter().enumerate() {
-            if s.mesh().boundary(face).is_err() {
-                return Err(FluidError::parameter(
-                    &format!("wss[{k}]"),
-                    format!(
-                        "no face `{face}` (faces: {:?})",
-                        s.mesh().boundaries().keys().collect::<Vec<_>>()
-                    ),
-                )
-                .into());
-            }
+            s.check_boundary(&format!("wss[{k}]"), face)?;
         }
         self.probes.clear();
         for (k, p) in self.params.probe.iter().enumerate() {
@@ -717,8 +703,7 @@ impl FluidParticipant {
                 out.iter_mut().for_each(|v| *v = 0.0);
                 // Zero before the first step (the wall nodes are matched then).
                 if let (Some(perm), Some(_)) = (&w.perm, alpha_f) {
-                    let face = &self.params.wall.as_ref().expect("wall").face;
-                    let (_, f) = s.boundary_nodal_forces(face)?;
+                    let (_, f) = s.boundary_nodal_forces(&w.face)?;
                     for (j, &k) in perm.iter().enumerate() {
                         out[3 * j..3 * j + 3].copy_from_slice(&f[k]);
                     }

@@ -32,7 +32,8 @@ pub struct PlaneSampler {
     normal: [f64; 3],
     spacing: f64,
     points: Vec<[f64; 3]>,
-    rows: Vec<Option<PointRow>>,
+    inside: usize,
+    /// The grid points' basis rows (empty outside the lumen) and the cells inside it.
     tessellation: Tessellation,
 }
 
@@ -100,14 +101,6 @@ impl PlaneSampler {
                 ),
             ));
         }
-        let flat: Vec<(Vec<usize>, Vec<f64>)> = rows
-            .iter()
-            .map(|r| {
-                r.as_ref().map_or((Vec::new(), Vec::new()), |r| {
-                    (r.nodes.clone(), r.values.clone())
-                })
-            })
-            .collect();
         let mut cells = Vec::new();
         for j in 0..m - 1 {
             for i in 0..m - 1 {
@@ -122,12 +115,17 @@ impl PlaneSampler {
                 }
             }
         }
-        let tessellation = Tessellation::from_rows(CellKind::Quadrilateral, &flat, cells);
+        let inside = rows.iter().filter(|r| r.is_some()).count();
+        let rows: Vec<(Vec<usize>, Vec<f64>)> = rows
+            .into_iter()
+            .map(|r| r.map_or((Vec::new(), Vec::new()), |r| (r.nodes, r.values)))
+            .collect();
+        let tessellation = Tessellation::from_rows(CellKind::Quadrilateral, &rows, cells);
         Ok(Self {
             normal: n,
             spacing: h,
             points,
-            rows,
+            inside,
             tessellation,
         })
     }
@@ -139,7 +137,7 @@ impl PlaneSampler {
 
     /// How many grid points lie in the lumen.
     pub fn inside(&self) -> usize {
-        self.rows.iter().filter(|r| r.is_some()).count()
+        self.inside
     }
 
     /// The grid as quadrilaterals joining points inside the lumen, sampling fields by their
@@ -151,15 +149,11 @@ impl PlaneSampler {
     /// Flow rate (cm³/s) through the plane along its normal for the coefficients `up`
     /// (4 per control point).
     pub fn flow_rate(&self, up: &[f64]) -> f64 {
+        let mut v = Vec::new();
+        self.tessellation.sample(up, 4, &mut v);
         let h2 = self.spacing * self.spacing;
-        self.rows
-            .iter()
-            .flatten()
-            .map(|r| {
-                (0..3)
-                    .map(|c| r.interpolate(up, 4, c) * self.normal[c])
-                    .sum::<f64>()
-            })
+        v.chunks(4)
+            .map(|c| (0..3).map(|k| c[k] * self.normal[k]).sum::<f64>())
             .sum::<f64>()
             * h2
     }

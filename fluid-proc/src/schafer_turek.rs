@@ -204,6 +204,16 @@ pub fn mesh(res: Resolution) -> Result<Multipatch, FluidError> {
     Ok(Multipatch::new(refined, interfaces, bnd, 1e-9)?)
 }
 
+/// The inflow u = 16 U_m y z (H − y)(H − z)/H⁴ e_x.
+pub fn inflow(x: [f64; 3]) -> [f64; 3] {
+    let (y, z) = (x[1], x[2]);
+    [
+        16.0 * U_MAX * y * z * (H - y) * (H - z) / H.powi(4),
+        0.0,
+        0.0,
+    ]
+}
+
 /// What a 3D-1Z run measured.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SchaferTurek {
@@ -238,11 +248,7 @@ pub struct SchaferTurek {
 pub fn run(res: Resolution, params: &NewtonParams) -> Result<SchaferTurek, FluidError> {
     let mesh = mesh(res)?;
     let mut s = FluidSolver::new(mesh, FLUID, Stabilization::default())?;
-    s.set_velocity(&["inlet"], |x| {
-        let (y, z) = (x[1], x[2]);
-        let u = 16.0 * U_MAX * y * z * (H - y) * (H - z) / H.powi(4);
-        [u, 0.0, 0.0]
-    })?;
+    s.set_velocity(&["inlet"], inflow)?;
     s.set_velocity(&["walls", "cylinder"], |_| [0.0; 3])?;
     s.add_traction("outlet", 0.0, 0.5)?;
     let info = s.solve_steady(params)?;
@@ -294,31 +300,12 @@ mod tests {
         }
         let mut s = FluidSolver::new(m, FLUID, Stabilization::default()).unwrap();
         // The inflow profile's flux: ∫∫ 16 U_m yz(H−y)(H−z)/H⁴ = 16 U_m H²/36 = 4U_m H²/9.
-        s.set_velocity(&["inlet"], |x| {
-            let (y, z) = (x[1], x[2]);
-            [
-                16.0 * U_MAX * y * z * (H - y) * (H - z) / H.powi(4),
-                0.0,
-                0.0,
-            ]
-        })
-        .unwrap();
+        s.set_velocity(&["inlet"], inflow).unwrap();
         s.set_velocity(&["walls", "cylinder"], |_| [0.0; 3])
             .unwrap();
         // A state holding the data: the volume projection of the profile with the boundary
         // data imposed on it.
-        s.set_initial(
-            |x| {
-                let (y, z) = (x[1], x[2]);
-                [
-                    16.0 * U_MAX * y * z * (H - y) * (H - z) / H.powi(4),
-                    0.0,
-                    0.0,
-                ]
-            },
-            |_| [0.0; 3],
-        )
-        .unwrap();
+        s.set_initial(inflow, |_| [0.0; 3]).unwrap();
         let q = -s.flow_rate("inlet").unwrap();
         let exact = 4.0 * U_MAX * H * H / 9.0;
         assert!((q / exact - 1.0).abs() < 1e-3, "{q} vs {exact}");

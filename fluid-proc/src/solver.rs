@@ -286,8 +286,9 @@ pub struct FluidSolver {
     reuse_preconditioner: bool,
     /// Preconditioner factorizations so far.
     factorizations: usize,
-    /// The levels of the last converged solve (for consistent boundary forces).
-    last: Option<Levels>,
+    /// The residual rows of the constrained unknowns at the last converged solve or step,
+    /// before the constraints replaced them (zero elsewhere): the consistent reactions.
+    reaction: Option<Vec<f64>>,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -345,7 +346,7 @@ impl FluidSolver {
             immersed: None,
             reuse_preconditioner: true,
             factorizations: 0,
-            last: None,
+            reaction: None,
         })
     }
 
@@ -428,7 +429,7 @@ impl FluidSolver {
         let mut x = std::mem::take(&mut self.up);
         self.impose(&mut x);
         self.up = x;
-        self.last = None;
+        self.reaction = None;
         Ok(())
     }
 
@@ -520,7 +521,7 @@ impl FluidSolver {
                 w.pc = pc;
             }
         }
-        self.last = None;
+        self.reaction = None;
         Ok(())
     }
 
@@ -607,8 +608,12 @@ impl FluidSolver {
     }
 
     fn unknown_boundary(&self, name: &str) -> FluidError {
+        self.unknown_boundary_in("boundary", name)
+    }
+
+    fn unknown_boundary_in(&self, field: &str, name: &str) -> FluidError {
         FluidError::parameter(
-            "boundary",
+            field,
             format!(
                 "the mesh has no boundary `{name}`; it has: {}",
                 self.mesh
@@ -619,6 +624,17 @@ impl FluidSolver {
                     .join(", ")
             ),
         )
+    }
+
+    /// Whether the mesh has the boundary `name`; the error names the case field `field`.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] listing the boundaries the mesh has.
+    pub fn check_boundary(&self, field: &str, name: &str) -> Result<(), FluidError> {
+        match self.mesh.boundary(name) {
+            Ok(_) => Ok(()),
+            Err(_) => Err(self.unknown_boundary_in(field, name)),
+        }
     }
 
     /// Adds a traction face −p n with pressure `pressure` (dyn/cm²) and backflow coefficient
@@ -726,7 +742,8 @@ impl FluidSolver {
     }
 
     /// The force (dyn) the fluid exerts on the named boundary, from the residual of the last
-    /// converged solve or step (the "consistent" or variational reaction): with
+    /// converged solve or step (the "consistent" or variational reaction, kept from Newton's
+    /// last residual, so it costs no assembly): with
     /// w = Σ_{A on Γ} N_A e_i, which is 1 on Γ and vanishes one element layer away,
     ///
     /// F_i = −R(w) = −[∫_Ω w·ρ(u̇ + (u − û)·∇u) + ∇w : σ + stabilization dΩ − ∫_{Γ_N} w·h dΓ],
@@ -763,27 +780,21 @@ impl FluidSolver {
             .mesh
             .boundary_nodes(name)
             .map_err(|_| self.unknown_boundary(name))?;
-        let steady;
-        let lv = match &self.last {
-            Some(lv) => lv,
+        let forces = match &self.reaction {
+            // Free rows of a converged solve vanish to the Newton tolerance.
+            Some(r) => nodes
+                .iter()
+                .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
+                .collect(),
             None => {
-                steady = Levels {
-                    up: self.up.clone(),
-                    acc: None,
-                    dt: None,
-                    c_a: 0.0,
-                    c_u: 1.0,
-                    af: 1.0,
-                };
-                &steady
+                let mut r = vec![0.0; self.up.len()];
+                self.residual(&Levels::steady(self.up.clone()), None, &mut r)?;
+                nodes
+                    .iter()
+                    .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
+                    .collect()
             }
         };
-        let mut r = vec![0.0; self.up.len()];
-        self.residual(lv, None, &mut r)?;
-        let forces = nodes
-            .iter()
-            .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
-            .collect();
         Ok((nodes, forces))
     }
 
@@ -803,14 +814,9 @@ impl FluidSolver {
         self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
             let n = ev.normal(q);
             let p = ev.interpolate(q, &self.up, 4, 3);
-            let g: [[f64; 3]; 3] =
-                std::array::from_fn(|c| ev.interpolate_gradient(q, &self.up, 4, c));
-            for (i, fi) in f.iter_mut().enumerate() {
-                let mut t = p * n[i];
-                for j in 0..3 {
-                    t -= mu * (g[i][j] + g[j][i]) * n[j];
-                }
-                *fi += t * ev.dx(q);
+            let t = viscous_traction(ev, q, &self.up, mu);
+            for i in 0..3 {
+                f[i] += (p * n[i] - t[i]) * ev.dx(q);
             }
         });
         Ok(f)
@@ -835,9 +841,7 @@ impl FluidSolver {
         let (mut tau, mut mass) = (vec![0.0; 3 * nn], vec![0.0; nn]);
         self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
             let n = ev.normal(q);
-            let g: [[f64; 3]; 3] = std::array::from_fn(|c| ev.interpolate_gradient(q, up, 4, c));
-            let t: [f64; 3] =
-                std::array::from_fn(|i| (0..3).map(|j| mu * (g[i][j] + g[j][i]) * n[j]).sum());
+            let t = viscous_traction(ev, q, up, mu);
             let tn = t[0] * n[0] + t[1] * n[1] + t[2] * n[2];
             let dx = ev.dx(q);
             for (&a, &na) in ev.nodes().iter().zip(ev.values(q)) {
@@ -1099,16 +1103,7 @@ impl FluidSolver {
         let x0 = self.up.clone();
         let mut x = x0;
         self.impose(&mut x);
-        let steady = |x: &[f64]| Levels {
-            up: x.to_vec(),
-            acc: None,
-            dt: None,
-            c_a: 0.0,
-            c_u: 1.0,
-            af: 1.0,
-        };
-        let info = self.newton(&mut x, params, steady)?;
-        self.last = Some(steady(&x));
+        let info = self.newton(&mut x, params, |x| Levels::steady(x.to_vec()))?;
         self.up = x;
         Ok(info)
     }
@@ -1162,7 +1157,7 @@ impl FluidSolver {
             }
         })?;
         // Windkessel states advance with the flow rate at n + αf of the converged step.
-        let (up_af, acc_am) = level(&x);
+        let (up_af, _) = level(&x);
         for t in 0..self.tractions.len() {
             if let Outlet::Windkessel(mut w) = self.tractions[t].outlet {
                 let q = self.flow_rate_faces(&self.tractions[t].faces, &up_af);
@@ -1175,14 +1170,6 @@ impl FluidSolver {
                 self.acc[k] = (x[k] - un[k]) / (gamma * dt) - (1.0 - gamma) / gamma * an[k];
             }
         }
-        self.last = Some(Levels {
-            up: up_af,
-            acc: Some(acc_am),
-            dt: Some(dt),
-            c_a: am / (gamma * dt),
-            c_u: af,
-            af,
-        });
         self.up = x;
         Ok(info)
     }
@@ -1393,6 +1380,7 @@ impl FluidSolver {
             .take()
             .expect("the tangent storage is returned after each solve");
         let mut r0 = f64::NAN;
+        let mut reaction = vec![0.0; n];
         let mut last: Option<(f64, Vec<f64>)> = None;
         let mut backtracks = 0;
         let result = (|| {
@@ -1404,6 +1392,7 @@ impl FluidSolver {
                     self.residual(&lv, want_matrix.then_some(&mut matrix), &mut r)?;
                 info.assembly_seconds += t0.elapsed().as_secs_f64();
                 for &k in &fixed {
+                    reaction[k] = r[k];
                     r[k] = 0.0;
                 }
                 let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -1476,6 +1465,9 @@ impl FluidSolver {
             })
         })();
         self.matrix = Some(matrix);
+        if result.is_ok() {
+            self.reaction = Some(reaction);
+        }
         result.map(|()| info)
     }
 
@@ -1684,6 +1676,27 @@ struct Levels {
     c_u: f64,
 }
 
+/// μ(∇u + ∇uᵀ)n at face point `q` for the coefficients `up` (4 per control point).
+fn viscous_traction(ev: &ElementEval, q: usize, up: &[f64], mu: f64) -> [f64; 3] {
+    let n = ev.normal(q);
+    let g: [[f64; 3]; 3] = std::array::from_fn(|c| ev.interpolate_gradient(q, up, 4, c));
+    std::array::from_fn(|i| (0..3).map(|j| mu * (g[i][j] + g[j][i]) * n[j]).sum())
+}
+
+impl Levels {
+    /// The steady levels of the coefficients `up` (no time term).
+    fn steady(up: Vec<f64>) -> Self {
+        Self {
+            up,
+            acc: None,
+            dt: None,
+            c_a: 0.0,
+            c_u: 1.0,
+            af: 1.0,
+        }
+    }
+}
+
 /// A workspace with p + 1 Gauss points per direction on `patch` (volume or face evaluations).
 fn gauss_eval(mesh: &Multipatch, patch: usize) -> ElementEval {
     let p = &mesh.patches()[patch];
@@ -1713,11 +1726,8 @@ mod tests {
         let (x, _) = s.mesh().global_points();
         s.add_traction("inlet", 0.0, 0.5).unwrap();
         s.add_traction("outlet", 0.0, 0.5).unwrap();
-        let af = 2.0 / 3.0;
-        let (am, gamma) = (
-            0.5 * (3.0 - 0.5) / 1.5,
-            0.5 + 0.5 * (3.0 - 0.5) / 1.5 - 2.0 / 3.0,
-        );
+        let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+        let (am, af, gamma) = (ga.alpha_m, ga.alpha_f, ga.gamma);
         let mut un = s.state().to_vec();
         for step in 0..3 {
             let v = 0.1 * (step + 1) as f64;
@@ -1739,7 +1749,6 @@ mod tests {
             let ends = s.flow_rate_of("inlet", &blend).unwrap()
                 + s.flow_rate_of("outlet", &blend).unwrap();
             let side = s.flow_rate_of("lumen", &blend).unwrap();
-
             // (Gauss quadrature of the rational circle: 3e-7.)
             assert!(
                 (side / (v * std::f64::consts::PI) - 1.0).abs() < 1e-6,

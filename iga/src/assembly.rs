@@ -223,8 +223,7 @@ impl ElementEval {
             }
         }
         self.fill(mp, el, true)?;
-        let (a, b) = ((face.dir + 1) % 3, (face.dir + 2) % 3);
-        let (a, b) = (a.min(b), a.max(b));
+        let (a, b) = face.free_dirs();
         let sign = if face.upper { 1.0 } else { -1.0 };
         for q in 0..self.nq {
             let j = &self.jac[q];

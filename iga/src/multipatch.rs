@@ -41,6 +41,12 @@ impl Face {
     pub const fn new(dir: usize, upper: bool) -> Self {
         Self { dir, upper }
     }
+
+    /// The two directions along the face, in increasing order.
+    pub fn free_dirs(self) -> (usize, usize) {
+        let (a, b) = ((self.dir + 1) % 3, (self.dir + 2) % 3);
+        (a.min(b), a.max(b))
+    }
 }
 
 impl fmt::Display for Face {
@@ -74,8 +80,7 @@ pub fn local_index(c: [usize; 3], n: [usize; 3]) -> usize {
 
 /// Local indices of the control points on a face, the first free direction fastest.
 pub fn face_points(n: [usize; 3], face: Face) -> Vec<usize> {
-    let (a, b) = ((face.dir + 1) % 3, (face.dir + 2) % 3);
-    let (a, b) = (a.min(b), a.max(b));
+    let (a, b) = face.free_dirs();
     let fixed = if face.upper { n[face.dir] - 1 } else { 0 };
     let mut out = Vec::with_capacity(n[a] * n[b]);
     for ib in 0..n[b] {
@@ -327,8 +332,7 @@ impl Multipatch {
             let v = &self.patches[pf.patch];
             let n = v.num_basis();
             let local = face_points(n, pf.face);
-            let (a, b) = ((pf.face.dir + 1) % 3, (pf.face.dir + 2) % 3);
-            let (a, b) = (a.min(b), a.max(b));
+            let (a, b) = pf.face.free_dirs();
             let pts = local.iter().map(|&i| v.points()[i]).collect();
             let ws = local.iter().map(|&i| v.weights()[i]).collect();
             surfaces.push(NurbsSurface::new(

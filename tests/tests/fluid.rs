@@ -86,13 +86,17 @@ fn bad_fluid_parameters_are_refused_at_check_with_the_field_named() {
         ),
         ("r = 20.0", "r = -20.0", "boundary[2].r"),
     ] {
-        assert!(good.contains(from), "{from}");
-        let bad = good.replacen(from, to, 1);
-        let o = run_case(&dir, &bad, "check");
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{from} → {to}: {err}");
-        assert!(err.contains(field), "{from} → {to}: {err}");
+        assert_refused_at_check(&dir, &good, from, to, field);
     }
+}
+
+/// `valsalva check` on `good` with `from` replaced by `to` exits with 2 and names `field`.
+fn assert_refused_at_check(dir: &std::path::Path, good: &str, from: &str, to: &str, field: &str) {
+    assert!(good.contains(from), "{from}");
+    let o = run_case(dir, &good.replacen(from, to, 1), "check");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{from} → {to}: {err}");
+    assert!(err.contains(field), "{from} → {to}: {err}");
 }
 
 /// The pipe-resistance case with the outputs a user reads off a run: a probe on the axis, a
@@ -200,11 +204,7 @@ fn probes_and_planes_outside_the_lumen_are_refused_at_check() {
         ),
         ("wss = [\"lumen\"]", "wss = [\"wall\"]", "wss[0]"),
     ] {
-        assert!(good.contains(from), "{from}");
-        let o = run_case(&dir, &good.replacen(from, to, 1), "check");
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{from} → {to}: {err}");
-        assert!(err.contains(field), "{from} → {to}: {err}");
+        assert_refused_at_check(&dir, &good, from, to, field);
     }
 }
 
