@@ -339,6 +339,22 @@ fn design(case: Option<&std::path::Path>, out: &std::path::Path) -> ExitCode {
             m.gaussian_curvature.1
         );
     }
+    if let Some(v) = &d.volumes {
+        let s = &v.stats;
+        println!(
+            "volumes: lumen {} and wall {} elements, {} control points, built in {:.2} s",
+            s.lumen_elements, s.wall_elements, s.control_points, s.seconds
+        );
+        println!(
+            "  min scaled Jacobian: lumen {:.3}, wall {:.3}; lumen volume {:.4} cm³ against {:.4} enclosed by the root ({:+.2e}); interface gap {:.1e} cm",
+            s.min_scaled_jacobian_lumen,
+            s.min_scaled_jacobian_wall,
+            s.lumen_volume,
+            s.enclosed_volume,
+            s.volume_error,
+            s.interface_gap
+        );
+    }
     for f in files {
         println!("wrote {}", f.display());
     }

@@ -22,7 +22,7 @@
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
-pub mod mesh_motion;
+pub use iga::mesh_motion;
 pub mod participant;
 pub mod sampling;
 pub mod schafer_turek;

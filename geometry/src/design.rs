@@ -12,19 +12,25 @@
 //! lumen_elements = [36, 30]     # around, along
 //! leaflet_elements = [21, 29]   # the paper's 609 cubic elements per leaflet
 //! wall_thickness = 0.25   # cm
+//! volumes = true          # build the lumen and wall volumes (false: surfaces only, for studies)
 //! [design.root]           # RootParams, e.g.
 //! annulus_diameter = 2.6  # cm
+//! [design.volume]         # VolumeParams: the paper's resolution by default, e.g.
+//! around = 12             # elements per quarter turn
 //! ```
 //! [`write`] puts into the output directory:
-//! - `geometry.json`: the surfaces `lumen`, `wall_outer`, `leaflet_1..3` in the geometry-file
-//!   format of `iga::io` (the one source of geometry for the solvers);
+//! - `geometry.json`: the volumes `lumen` (the fluid's mesh; boundaries `inlet`, `outlet`,
+//!   `lumen`) and `wall` (the artery's; `inner`, `outer`, `inlet`, `outlet`), and the surfaces
+//!   `lumen`, `wall_outer`, `leaflet_1..3`, in the geometry-file format of `iga::io` (the one
+//!   source of geometry for the solvers: a fluid case reads `mesh.file = "geometry.json"`);
 //! - `leaflets.stl` (cm), `design.igs` (IGES 5.3, entity 128), `design.xdmf` + `design.h5`;
-//! - `metrics.json`: the design, the key points and each leaflet's [`LeafletMetrics`].
+//! - `metrics.json`: the design, the key points, each leaflet's [`LeafletMetrics`] and the
+//!   volumes' [`VolumeStats`] (element counts, minimum scaled Jacobian, volume check).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use iga::io::{GeometryFile, SurfaceSpec};
+use iga::io::{GeometryFile, SurfaceSpec, VolumeSpec};
 use iga::surface::NurbsSurface;
 use serde::{Deserialize, Serialize};
 
@@ -32,6 +38,7 @@ use crate::GeometryError;
 use crate::leaflets::{Design, LeafletCurves, leaflet_surface};
 use crate::metrics::{LeafletMetrics, leaflet_metrics};
 use crate::root::{KeyPoints, Root, RootParams};
+use crate::volume::{VolumeParams, VolumeStats, Volumes};
 use crate::wall::offset_surface;
 
 /// The `[design]` table of a case.
@@ -52,6 +59,10 @@ pub struct DesignCase {
     pub leaflet_elements: [usize; 2],
     /// Wall thickness (cm).
     pub wall_thickness: f64,
+    /// Build the lumen and wall volumes.
+    pub volumes: bool,
+    /// Their resolution and construction.
+    pub volume: VolumeParams,
 }
 
 impl Default for DesignCase {
@@ -64,6 +75,8 @@ impl Default for DesignCase {
             lumen_elements: [36, 30],
             leaflet_elements: [21, 29],
             wall_thickness: 0.25,
+            volumes: true,
+            volume: VolumeParams::default(),
         }
     }
 }
@@ -112,6 +125,8 @@ pub struct DesignOutput {
     pub leaflets: Vec<(LeafletCurves, NurbsSurface<3>)>,
     /// Each leaflet's metrics.
     pub metrics: Vec<LeafletMetrics>,
+    /// The lumen and wall volumes (unless the case turned them off).
+    pub volumes: Option<Volumes>,
 }
 
 /// How far (cm) a leaflet point may lie outside the analytic root: the interpolation error of
@@ -142,6 +157,26 @@ pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
         .iter()
         .map(|(c, s)| leaflet_metrics(c, s))
         .collect();
+    let volumes = if case.volumes {
+        let v = crate::volume::build(
+            &lumen,
+            (0.0, root.sinus_height()),
+            case.wall_thickness,
+            &case.volume,
+        )
+        .map_err(|e| match e {
+            GeometryError::Parameter { field, detail } if field.starts_with("volume.") => {
+                GeometryError::Parameter {
+                    field: format!("design.{field}"),
+                    detail,
+                }
+            }
+            e => rename(e, "wall.thickness", "design.wall_thickness"),
+        })?;
+        Some(v)
+    } else {
+        None
+    };
     Ok(DesignOutput {
         case: case.clone(),
         root,
@@ -150,6 +185,7 @@ pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
         keys,
         leaflets,
         metrics,
+        volumes,
     })
 }
 
@@ -230,6 +266,8 @@ struct MetricsFile<'a> {
     design: &'a DesignCase,
     key_points: BTreeMap<String, [f64; 3]>,
     leaflets: Vec<LeafletMetricsJson>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    volumes: Option<&'a VolumeStats>,
 }
 
 #[derive(Serialize)]
@@ -270,6 +308,12 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
             format!("leaflet_{}", k + 1),
             SurfaceSpec::from_surface(s, &none),
         );
+    }
+    if let Some(v) = &d.volumes {
+        g.volumes
+            .insert("lumen".into(), VolumeSpec::from_multipatch(&v.lumen()?));
+        g.volumes
+            .insert("wall".into(), VolumeSpec::from_multipatch(&v.wall()?));
     }
     let path = dir.join("geometry.json");
     g.write(&path)?;
@@ -316,6 +360,7 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
                 gaussian_curvature_per_cm2: m.gaussian_curvature,
             })
             .collect(),
+        volumes: d.volumes.as_ref().map(|v| &v.stats),
     };
     let path = dir.join("metrics.json");
     let text = serde_json::to_string_pretty(&m).expect("metrics serialize");
@@ -350,6 +395,19 @@ mod tests {
                 .unwrap();
         let h = m["leaflets"][0]["height_cm"].as_f64().unwrap();
         assert_eq!(h, d.metrics[0].height);
+        // The volumes, as the fluid and the artery read them.
+        let v = d.volumes.as_ref().unwrap();
+        let lumen = g.volume("lumen").unwrap();
+        assert_eq!(lumen.num_elements(), 66_960);
+        assert_eq!(lumen.global_points(), v.lumen().unwrap().global_points());
+        let wall = g.volume("wall").unwrap();
+        assert_eq!(wall.num_elements(), 8_928);
+        assert_eq!(
+            wall.boundary_nodes("inner").unwrap().len(),
+            lumen.boundary_nodes("lumen").unwrap().len()
+        );
+        let sj = m["volumes"]["min_scaled_jacobian_lumen"].as_f64().unwrap();
+        assert!(sj >= 0.2, "{sj}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -364,6 +422,7 @@ mod tests {
                         x2,
                         x3,
                         leaflet_elements: [12, 12],
+                        volumes: false,
                         ..DesignCase::default()
                     };
                     if let Err(e) = build(&case) {
@@ -392,5 +451,7 @@ mod tests {
         assert!(cross.contains("design.x1/x2/x3"), "{cross}");
         let wall = err("[design]\nwall_thickness = -1.0");
         assert!(wall.starts_with("design.wall_thickness"), "{wall}");
+        let morph = err("[design.volume]\naround = 12\nmorph_around = 5");
+        assert!(morph.starts_with("design.volume.morph_around"), "{morph}");
     }
 }

@@ -11,6 +11,7 @@ pub mod iges;
 pub mod leaflets;
 pub mod metrics;
 pub mod root;
+pub mod volume;
 pub mod wall;
 
 /// Errors of the geometry pipeline; each names the parameter or entity at fault.

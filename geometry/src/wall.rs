@@ -14,7 +14,7 @@ use iga::surface::NurbsSurface;
 use crate::GeometryError;
 
 /// The unit normal ∂S/∂u × ∂S/∂v / |…| of `s` at (u, v) and the point.
-fn point_and_normal(
+pub(crate) fn point_and_normal(
     s: &NurbsSurface<3>,
     u: f64,
     v: f64,

@@ -14,6 +14,7 @@
 //! | assembly | [`assembly`] | elements, basis and geometry at quadrature points (volume and face), the [`assembly::Kernel`] trait, pattern once, serial and coloured-parallel assembly, Dirichlet elimination, L²-projected boundary data, error norms, example kernels |
 //! | solve | [`solve`], [`krylov`] | sparse Cholesky/LU with reused symbolic analysis; restarted right-preconditioned GMRES with ILU(0)/Jacobi, Params/Info/Error |
 //! | search | [`locate`] | physical point → (patch, ξ) in a deformed volume |
+//! | motion | [`mesh_motion`] | control-point displacement from the boundary's by Jacobian-stiffened linear elastostatics, factored once (ALE mesh motion, morphing) |
 //! | output | [`output`] | fields sampled on a tessellation of each element, HDF5 + XDMF for ParaView |
 //!
 //! ## Conventions
@@ -73,6 +74,7 @@ pub mod io;
 pub mod knots;
 pub mod krylov;
 pub mod locate;
+pub mod mesh_motion;
 pub mod multipatch;
 pub mod output;
 pub mod quadrature;

@@ -105,23 +105,60 @@ impl<const D: usize> NurbsSurface<D> {
         kv: KnotVector,
         f: impl Fn(f64, f64) -> [f64; D],
     ) -> Result<Self, IgaError> {
+        let (nu, nv) = (ku.num_basis(), kv.num_basis());
+        Self::interpolate_weighted(ku, kv, &vec![1.0; nu], &vec![1.0; nv], f)
+    }
+
+    /// As [`interpolate`](Self::interpolate) for the rational surface with the tensor-product
+    /// weights w_ij = `wu`[i] · `wv`[j] (as an O-grid's faces have): its basis functions
+    /// R_ij = (N_i w_i / Σ_k N_k w_k)(u) · (N_j w_j / Σ_k N_k w_k)(v) factor, so the collocation
+    /// stays two one-dimensional solves.
+    ///
+    /// # Errors
+    /// As [`interpolate`](Self::interpolate); [`IgaError::ControlPoints`] for weight lists of the
+    /// wrong length, [`IgaError::Weight`] for a weight that is not positive.
+    pub fn interpolate_weighted(
+        ku: KnotVector,
+        kv: KnotVector,
+        wu: &[f64],
+        wv: &[f64],
+        f: impl Fn(f64, f64) -> [f64; D],
+    ) -> Result<Self, IgaError> {
         use faer::linalg::solvers::Solve;
         let (gu, gv) = (ku.greville(), kv.greville());
         let (nu, nv) = (gu.len(), gv.len());
-        let collocation = |k: &KnotVector, g: &[f64]| {
+        for (w, n) in [(wu, nu), (wv, nv)] {
+            if w.len() != n {
+                return Err(IgaError::ControlPoints {
+                    what: "surface interpolation weights".into(),
+                    expected: n,
+                    got: w.len(),
+                });
+            }
+            if let Some(i) = w.iter().position(|x| !(*x > 0.0 && x.is_finite())) {
+                return Err(IgaError::Weight {
+                    what: "surface interpolation".into(),
+                    index: i,
+                    value: w[i],
+                });
+            }
+        }
+        let collocation = |k: &KnotVector, g: &[f64], w: &[f64]| {
             let n = g.len();
             let mut a = faer::Mat::<f64>::zeros(n, n);
             let mut e = BasisEval::new(k, 0);
             let p = k.degree();
             for (row, &t) in g.iter().enumerate() {
                 let s = e.eval(k, t);
-                for (r, v) in e.derivative(0).iter().enumerate() {
-                    a[(row, s - p + r)] = *v;
+                let vals = e.derivative(0);
+                let total: f64 = vals.iter().enumerate().map(|(r, v)| v * w[s - p + r]).sum();
+                for (r, v) in vals.iter().enumerate() {
+                    a[(row, s - p + r)] = v * w[s - p + r] / total;
                 }
             }
             a
         };
-        let (bu, bv) = (collocation(&ku, &gu), collocation(&kv, &gv));
+        let (bu, bv) = (collocation(&ku, &gu, wu), collocation(&kv, &gv, wv));
         // Solve in u for every (v-node, component), then in v.
         let mut rhs = faer::Mat::<f64>::zeros(nu, nv * D);
         for (j, &v) in gv.iter().enumerate() {
@@ -155,7 +192,8 @@ impl<const D: usize> NurbsSurface<D> {
                 detail: format!("control point {k} is not finite (singular collocation)"),
             });
         }
-        Self::new(ku, kv, points, vec![1.0; nu * nv])
+        let weights = (0..nu * nv).map(|k| wu[k % nu] * wv[k / nu]).collect();
+        Self::new(ku, kv, points, weights)
     }
 
     /// The knot vectors in u and v.
@@ -484,6 +522,43 @@ mod tests {
             worst = worst.max(((x * x + y * y + z * z).sqrt() - 2.5).abs());
         }
         assert!(worst < 1e-13 * 2.5, "radius error {worst}");
+    }
+
+    /// A rational surface lies in its own weighted space: interpolating the exact cylinder
+    /// (refined, so that the weights vary) at its Greville points gives back its control
+    /// points, and hence its circles, to round-off.
+    #[test]
+    fn weighted_interpolation_reproduces_a_rational_surface() {
+        let c = cylinder(0.5, 2.0).subdivide(0, 3).subdivide(1, 2);
+        let (ku, kv) = c.knot_vectors();
+        let (nu, nv) = (ku.num_basis(), kv.num_basis());
+        let w = c.weights();
+        let wu: Vec<f64> = (0..nu).map(|i| w[i]).collect();
+        let wv: Vec<f64> = (0..nv).map(|j| w[nu * j] / w[0]).collect();
+        let e = std::cell::RefCell::new(c.workspace(0));
+        let r = NurbsSurface::interpolate_weighted(ku.clone(), kv.clone(), &wu, &wv, |u, v| {
+            c.point_with(u, v, &mut e.borrow_mut())
+        })
+        .unwrap();
+        let worst = r
+            .points()
+            .iter()
+            .zip(c.points())
+            .flat_map(|(a, b)| (0..3).map(move |d| (a[d] - b[d]).abs()))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-13, "control points off by {worst:e}");
+        let worst_w = r
+            .weights()
+            .iter()
+            .zip(w)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst_w < 1e-15, "weights off by {worst_w:e}");
+        assert!(matches!(
+            NurbsSurface::interpolate_weighted(ku.clone(), kv.clone(), &wu[1..], &wv, |_, _| [0.0;
+                3]),
+            Err(IgaError::ControlPoints { .. })
+        ));
     }
 
     #[test]

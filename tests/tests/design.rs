@@ -37,6 +37,54 @@ fn the_default_design_writes_its_files() {
         assert!((area - want).abs() < 1e-12 * want, "{area} vs {want}");
     }
     assert_eq!(m["design"]["x3"].as_f64(), Some(0.8));
+    // The solvers' case files consume the volumes: the fluid's mesh `file = "geometry.json"`
+    // (volume `lumen` by default) and the artery's (volume `wall`), at the paper's resolution,
+    // with the faces their cases name and the same interface control points.
+    let fluid = fluid_proc::participant::MeshParams {
+        file: Some("geometry.json".into()),
+        ..Default::default()
+    }
+    .build(&out)
+    .unwrap();
+    let wall = artery_proc::participant::MeshParams {
+        file: Some("geometry.json".into()),
+        ..Default::default()
+    }
+    .build(&out)
+    .unwrap();
+    assert_eq!(fluid.num_elements(), 66_960);
+    assert_eq!(wall.num_elements(), 8_928);
+    for face in ["inlet", "outlet"] {
+        assert!(
+            fluid.boundary(face).is_ok() && wall.boundary(face).is_ok(),
+            "{face}"
+        );
+    }
+    let (xf, _) = fluid.global_points();
+    let (xw, _) = wall.global_points();
+    let a: Vec<[f64; 3]> = fluid
+        .boundary_nodes("lumen")
+        .unwrap()
+        .iter()
+        .map(|&n| xf[n])
+        .collect();
+    let b: Vec<[f64; 3]> = wall
+        .boundary_nodes("inner")
+        .unwrap()
+        .iter()
+        .map(|&n| xw[n])
+        .collect();
+    assert_eq!(a.len(), b.len());
+    let gap = a
+        .iter()
+        .map(|p| {
+            b.iter()
+                .map(|q| (0..3).map(|c| (p[c] - q[c]).abs()).fold(0.0, f64::max))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-12, "interface control points {gap:e} apart");
+    assert!(m["volumes"]["min_scaled_jacobian_lumen"].as_f64().unwrap() >= 0.2);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -1,6 +1,7 @@
-//! Mesh motion for the ALE fluid (paper §2.4; Bazilevs et al. 2008 §3.2): the displacement of
-//! the lumen mesh's control points from the displacement of its boundary, by a fictitious
-//! linear elastostatic problem with Jacobian-based stiffening.
+//! Mesh motion (paper §2.1.2 and §2.4; Bazilevs et al. 2008 §3.2): the displacement of a
+//! multipatch mesh's control points from the displacement of its boundary, by a fictitious
+//! linear elastostatic problem with Jacobian-based stiffening. The fluid moves its ALE mesh
+//! with it; the geometry pipeline morphs a tube of circular cross sections onto the root.
 //!
 //! Find d with d = g on the moved and held boundaries such that
 //! ∫ s_e (λ (∇·d)(∇·w) + 2μ ε(d):ε(w)) dx = 0 for every w vanishing there, where the element
@@ -9,11 +10,12 @@
 //! deform least. The operator is built on the reference mesh and factored once (Cholesky):
 //! each step costs one pair of triangular solves.
 
-use iga::assembly::{Assembler, ElementEval, Kernel, Mode, SparseMatrix, apply_dirichlet, kernels};
-use iga::multipatch::Multipatch;
-use iga::solve::Cholesky;
-
-use crate::FluidError;
+use crate::IgaError;
+use crate::assembly::{
+    Assembler, ElementEval, Kernel, Mode, SparseMatrix, apply_dirichlet, kernels,
+};
+use crate::multipatch::Multipatch;
+use crate::solve::Cholesky;
 
 /// The elasticity kernel scaled per element by (V̄/V_e)^χ.
 struct Stiffened {
@@ -79,9 +81,9 @@ impl MeshMotion {
     /// `chi`.
     ///
     /// # Errors
-    /// [`FluidError::Parameter`] for an unknown boundary or χ < 0; mesh and factorization
+    /// [`IgaError::Format`] for an unknown boundary or χ < 0; mesh and factorization
     /// errors.
-    pub fn new(reference: &Multipatch, given: &[&str], chi: f64) -> Result<Self, FluidError> {
+    pub fn new(reference: &Multipatch, given: &[&str], chi: f64) -> Result<Self, IgaError> {
         Self::with_quadrature(reference, given, chi, 0)
     }
 
@@ -96,29 +98,31 @@ impl MeshMotion {
         given: &[&str],
         chi: f64,
         extra: usize,
-    ) -> Result<Self, FluidError> {
+    ) -> Result<Self, IgaError> {
         if !(chi >= 0.0 && chi.is_finite()) {
-            return Err(FluidError::parameter(
-                "mesh_motion.chi",
-                format!("must be ≥ 0, got {chi}"),
-            ));
+            return Err(IgaError::Format {
+                what: "mesh_motion.chi".into(),
+                detail: format!("must be ≥ 0, got {chi}"),
+            });
         }
         let mut nodes = Vec::new();
         for name in given {
-            nodes.extend(reference.boundary_nodes(name).map_err(|_| {
-                FluidError::parameter(
-                    "mesh_motion.given",
-                    format!(
-                        "the mesh has no boundary `{name}`; it has: {}",
-                        reference
-                            .boundaries()
-                            .keys()
-                            .cloned()
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                )
-            })?);
+            nodes.extend(
+                reference
+                    .boundary_nodes(name)
+                    .map_err(|_| IgaError::Format {
+                        what: "mesh_motion.given".into(),
+                        detail: format!(
+                            "the mesh has no boundary `{name}`; it has: {}",
+                            reference
+                                .boundaries()
+                                .keys()
+                                .cloned()
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    })?,
+            );
         }
         nodes.sort_unstable();
         nodes.dedup();
@@ -171,17 +175,17 @@ impl MeshMotion {
     /// (in the order of [`given_nodes`](Self::given_nodes)).
     ///
     /// # Errors
-    /// [`FluidError::Parameter`] for a length that differs from the given nodes'.
-    pub fn solve(&self, g: &[[f64; 3]]) -> Result<Vec<[f64; 3]>, FluidError> {
+    /// [`IgaError::Format`] for a length that differs from the given nodes'.
+    pub fn solve(&self, g: &[[f64; 3]]) -> Result<Vec<[f64; 3]>, IgaError> {
         if g.len() != self.given.len() {
-            return Err(FluidError::parameter(
-                "mesh motion",
-                format!(
+            return Err(IgaError::Format {
+                what: "mesh motion".into(),
+                detail: format!(
                     "{} boundary displacements for {} given control points",
                     g.len(),
                     self.given.len()
                 ),
-            ));
+            });
         }
         let n = self.asm.num_dofs();
         let mut lift = vec![0.0; n];
@@ -203,7 +207,13 @@ impl MeshMotion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::verify::pipe;
+    use crate::multipatch::ogrid_cylinder;
+
+    fn pipe(radius: f64, length: f64, m: usize, nz: usize) -> Multipatch {
+        ogrid_cylinder(radius, length, 0.45, None)
+            .refined_with(|_| ([2, 2, 2], [m, m, nz]))
+            .unwrap()
+    }
 
     #[test]
     fn translations_are_exact_and_affine_motions_exact_without_stiffening() {
@@ -243,7 +253,7 @@ mod tests {
     /// min over all quadrature points of det J(moved)/det J(reference).
     fn min_jacobian_ratio(reference: &Multipatch, moved: &Multipatch) -> f64 {
         let mut worst = f64::INFINITY;
-        for el in iga::assembly::elements(reference) {
+        for el in crate::assembly::elements(reference) {
             let mut e0 = ElementEval::new(reference, el.patch, [3; 3]);
             let mut e1 = ElementEval::new(moved, el.patch, [3; 3]);
             e0.compute(reference, &el).unwrap();
@@ -258,7 +268,7 @@ mod tests {
     #[test]
     fn a_pinched_wall_moves_the_interior_without_inverting_it() {
         // The wall is pinched inward by up to 30 % of the radius mid-length. The moved mesh
-        // stays valid: every Jacobian positive (which the fluid also checks). Measured: the
+        // stays valid: every Jacobian positive. Measured: the
         // smallest det J ratio is 0.566 with χ = 0 and 0.518 with χ = 1; on this uniform
         // O-grid the most compressed elements (by the wall) are not the smallest, so stiffening
         // the small core elements does not help them (it pays with refined boundary layers).
@@ -287,15 +297,6 @@ mod tests {
                 .zip(&d)
                 .map(|(p, v)| [p[0] + v[0], p[1] + v[1], p[2] + v[2]])
                 .collect();
-            let mut fluid = crate::solver::FluidSolver::new(
-                mesh.clone(),
-                crate::vms::Fluid::BLOOD,
-                Default::default(),
-            )
-            .unwrap();
-            fluid
-                .set_mesh_motion(&moved, &vec![0.0; 3 * moved.len()])
-                .unwrap();
             ratios.push(min_jacobian_ratio(&mesh, &mesh.deformed(&moved)));
         }
         eprintln!(
