@@ -304,8 +304,11 @@ fn design(case: Option<&std::path::Path>, out: &std::path::Path) -> ExitCode {
     let what = case.map_or("the default design".to_string(), |p| {
         p.display().to_string()
     });
-    let built =
-        geometry::design::DesignCase::parse(&text).and_then(|c| geometry::design::build(&c));
+    let dir = case
+        .and_then(|p| p.parent())
+        .unwrap_or(std::path::Path::new("."));
+    let built = geometry::design::DesignCase::parse(&text)
+        .and_then(|c| geometry::design::build_in(&c, dir));
     let d = match built {
         Ok(d) => d,
         Err(e) => {
@@ -337,6 +340,19 @@ fn design(case: Option<&std::path::Path>, out: &std::path::Path) -> ExitCode {
             m.belly_depth,
             m.gaussian_curvature.0,
             m.gaussian_curvature.1
+        );
+    }
+    if let Some(f) = &d.fit {
+        println!(
+            "image fit: {} points, distance to the NURBS rms {:.4} cm, max {:.4} cm{}",
+            f.points,
+            f.rms,
+            f.max,
+            if f.repairs.is_empty() {
+                String::new()
+            } else {
+                format!("; repairs: {}", f.repairs.join("; "))
+            }
         );
     }
     if let Some(v) = &d.volumes {

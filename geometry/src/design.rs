@@ -17,7 +17,14 @@
 //! annulus_diameter = 2.6  # cm
 //! [design.volume]         # VolumeParams: the paper's resolution by default, e.g.
 //! around = 12             # elements per quarter turn
+//! [design.image]          # an image-based root instead of the default one (FitParams)
+//! file = "root.stl"       # relative to the case file
+//! units = "mm"
 //! ```
+//! With `[design.image]` the lumen surface is the least-squares fit of the STL ([`crate::fit`],
+//! `lumen_elements` elements); the key points sit on it at `[design.root]`'s commissure azimuths
+//! and heights (z = 0 at the annulus, `inlet_length` above the inlet rim), and the leaflets are
+//! checked against it.
 //! [`write`] puts into the output directory:
 //! - `geometry.json`: the volumes `lumen` (the fluid's mesh; boundaries `inlet`, `outlet`,
 //!   `lumen`) and `wall` (the artery's; `inner`, `outer`, `inlet`, `outlet`), and the surfaces
@@ -35,6 +42,7 @@ use iga::surface::NurbsSurface;
 use serde::{Deserialize, Serialize};
 
 use crate::GeometryError;
+use crate::fit::{Fit, FitParams};
 use crate::leaflets::{Design, LeafletCurves, leaflet_surface};
 use crate::metrics::{LeafletMetrics, leaflet_metrics};
 use crate::root::{KeyPoints, Root, RootParams};
@@ -63,6 +71,8 @@ pub struct DesignCase {
     pub volumes: bool,
     /// Their resolution and construction.
     pub volume: VolumeParams,
+    /// An image-based root (an STL to fit) instead of the default one.
+    pub image: Option<FitParams>,
 }
 
 impl Default for DesignCase {
@@ -77,6 +87,7 @@ impl Default for DesignCase {
             wall_thickness: 0.25,
             volumes: true,
             volume: VolumeParams::default(),
+            image: None,
         }
     }
 }
@@ -127,28 +138,64 @@ pub struct DesignOutput {
     pub metrics: Vec<LeafletMetrics>,
     /// The lumen and wall volumes (unless the case turned them off).
     pub volumes: Option<Volumes>,
+    /// The fit of an image-based root.
+    pub fit: Option<Fit>,
 }
 
 /// How far (cm) a leaflet point may lie outside the analytic root: the interpolation error of
 /// the attachment edge at the default resolutions.
 pub const LUMEN_TOLERANCE: f64 = 5e-3;
 
-/// Builds and checks the design of `case`.
+/// Builds and checks the design of `case` (files relative to the working directory).
+///
+/// # Errors
+/// As [`build_in`].
+pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
+    build_in(case, Path::new("."))
+}
+
+/// Builds and checks the design of `case`, its files relative to `dir`.
 ///
 /// # Errors
 /// [`GeometryError::Parameter`] naming the field at fault: root dimensions, resolutions, the
-/// wall thickness, or the design point (`design.x1/x2/x3`) when a leaflet leaves the lumen or
-/// its sector between its commissures (where it would meet a neighbour).
-pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
+/// wall thickness, the image (`design.image.*`: a bad STL, its units), or the design point
+/// (`design.x1/x2/x3`) when a leaflet leaves the lumen or its sector between its commissures
+/// (where it would meet a neighbour).
+pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryError> {
     let root = Root::new(case.root.clone())?;
     let [around, along] = case.lumen_elements;
-    let lumen = root.lumen_surface(around, along)?;
+    let (lumen, fit) = match &case.image {
+        None => (root.lumen_surface(around, along)?, None),
+        Some(img) => {
+            let Some(file) = &img.file else {
+                return Err(GeometryError::param(
+                    "design.image.file",
+                    "the STL to fit is missing".into(),
+                ));
+            };
+            let f = crate::fit::fit_stl(&dir.join(file), case.lumen_elements, img).map_err(
+                |e| match e {
+                    GeometryError::Parameter { field, detail } if field.starts_with("image") => {
+                        GeometryError::Parameter {
+                            field: format!("design.{field}"),
+                            detail,
+                        }
+                    }
+                    e => e,
+                },
+            )?;
+            (f.surface.clone(), Some(f))
+        }
+    };
     let keys = root.key_points(&lumen);
     let [nu, nv] = case.leaflet_elements;
     let mut leaflets = Vec::new();
     for k in 0..3 {
         let (c, s) = leaflet_surface(&lumen, &keys, k, &case.design(), nu, nv)?;
-        check_leaflet(&root, &s, k)?;
+        match fit {
+            None => check_leaflet(&root, &|t, z| root.radius(t, z), &s, k)?,
+            Some(_) => check_leaflet(&root, &|t, z| surface_radius(&lumen, t, z), &s, k)?,
+        }
         leaflets.push((c, s));
     }
     let wall = offset_surface(&lumen, case.wall_thickness)
@@ -186,7 +233,32 @@ pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
         leaflets,
         metrics,
         volumes,
+        fit,
     })
+}
+
+/// The radius of the lumen surface `s` (u = θ/2π, z linear in v) at azimuth `theta` and height
+/// `z`: u found by Newton on the azimuth of S(u, v).
+fn surface_radius(s: &NurbsSurface<3>, theta: f64, z: f64) -> f64 {
+    use std::f64::consts::PI;
+    let mut e = s.workspace(2);
+    let z0 = s.point_with(0.0, 0.0, &mut e)[2];
+    let z1 = s.point_with(0.0, 1.0, &mut e)[2];
+    let v = ((z - z0) / (z1 - z0)).clamp(0.0, 1.0);
+    let mut u = (theta / (2.0 * PI)).rem_euclid(1.0);
+    for _ in 0..6 {
+        let d = s.derivatives_with(u, v, &mut e);
+        let (x, xu) = (d.x, d.d1[0]);
+        let r2 = x[0] * x[0] + x[1] * x[1];
+        let miss = (x[1].atan2(x[0]) - theta + PI).rem_euclid(2.0 * PI) - PI;
+        let slope = (x[0] * xu[1] - x[1] * xu[0]) / r2;
+        if slope.is_nan() || slope <= 0.0 || miss.abs() < 1e-12 {
+            break;
+        }
+        u = (u - miss / slope).rem_euclid(1.0);
+    }
+    let x = s.point_with(u, v, &mut e);
+    x[0].hypot(x[1])
 }
 
 fn rename(e: GeometryError, from: &str, to: &str) -> GeometryError {
@@ -202,7 +274,12 @@ fn rename(e: GeometryError, from: &str, to: &str) -> GeometryError {
 /// Leaflet `k` stays in the lumen and in its sector (between commissures k and k + 1, where
 /// the other two leaflets cannot reach), both to [`LUMEN_TOLERANCE`], sampled on a 40 × 40
 /// grid.
-fn check_leaflet(root: &Root, s: &NurbsSurface<3>, k: usize) -> Result<(), GeometryError> {
+fn check_leaflet(
+    root: &Root,
+    radius: &dyn Fn(f64, f64) -> f64,
+    s: &NurbsSurface<3>,
+    k: usize,
+) -> Result<(), GeometryError> {
     use std::f64::consts::PI;
     let (ku, kv) = s.knot_vectors();
     let ((u0, u1), (v0, v1)) = (ku.domain(), kv.domain());
@@ -220,7 +297,7 @@ fn check_leaflet(root: &Root, s: &NurbsSurface<3>, k: usize) -> Result<(), Geome
             let x = s.point_with(uv[0], uv[1], &mut e);
             let r = x[0].hypot(x[1]);
             let theta = x[1].atan2(x[0]);
-            let out = r - root.radius(theta, x[2]);
+            let out = r - radius(theta, x[2]);
             if out > outside.0 {
                 outside = (out, uv, x);
             }
@@ -268,6 +345,17 @@ struct MetricsFile<'a> {
     leaflets: Vec<LeafletMetricsJson>,
     #[serde(skip_serializing_if = "Option::is_none")]
     volumes: Option<&'a VolumeStats>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    image_fit: Option<FitJson<'a>>,
+}
+
+#[derive(Serialize)]
+struct FitJson<'a> {
+    rms_distance_cm: f64,
+    max_distance_cm: f64,
+    points: usize,
+    repairs: &'a [String],
+    frame: &'a crate::fit::Frame,
 }
 
 #[derive(Serialize)]
@@ -361,6 +449,13 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
             })
             .collect(),
         volumes: d.volumes.as_ref().map(|v| &v.stats),
+        image_fit: d.fit.as_ref().map(|f| FitJson {
+            rms_distance_cm: f.rms,
+            max_distance_cm: f.max,
+            points: f.points,
+            repairs: &f.repairs,
+            frame: &f.frame,
+        }),
     };
     let path = dir.join("metrics.json");
     let text = serde_json::to_string_pretty(&m).expect("metrics serialize");

@@ -7,6 +7,7 @@
 
 pub mod design;
 pub mod export;
+pub mod fit;
 pub mod iges;
 pub mod leaflets;
 pub mod metrics;

@@ -229,12 +229,18 @@ impl Root {
         Ok(s)
     }
 
-    /// The nine key points on `surface` (made by [`lumen_surface`](Self::lumen_surface)).
+    /// The nine key points on `surface` (made by [`lumen_surface`](Self::lumen_surface), or a
+    /// fitted one of the same parametrization: u = θ/2π, z linear in v), at this root's
+    /// commissure azimuths and heights.
     pub fn key_points(&self, surface: &NurbsSurface<3>) -> KeyPoints {
-        let (z0, z1) = self.z_range();
+        let mut e = surface.workspace(0);
+        // The surface's own axial range (z linear in v), the root's for its own surface.
+        let (z0, z1) = (
+            surface.point_with(0.0, 0.0, &mut e)[2],
+            surface.point_with(0.0, 1.0, &mut e)[2],
+        );
         let h = self.sinus_height();
         let v_of = |z: f64| (z - z0) / (z1 - z0);
-        let mut e = surface.workspace(0);
         let mut at = |u: f64, v: f64| KeyPoint {
             x: surface.point_with(u, v, &mut e),
             uv: [u, v],

@@ -123,3 +123,65 @@ fn the_example_case_is_the_default_design() {
         geometry::design::DesignCase::default()
     );
 }
+
+/// An image-based root: the default root written as an STL in mm is fitted (units given),
+/// and the design built on the fit, with its volumes; an STL with a hole is refused before
+/// anything is written, naming the defect.
+#[test]
+fn a_design_from_an_stl() {
+    use geometry::fit::TriMesh;
+    let dir = scratch("design-stl");
+    let root = geometry::root::Root::new(Default::default()).unwrap();
+    let mut mesh = TriMesh::from_surface(&root.lumen_surface(72, 60).unwrap(), 160);
+    mesh.vertices
+        .iter_mut()
+        .for_each(|x| *x = x.map(|c| 10.0 * c));
+    mesh.write_stl(&dir.join("root.stl")).unwrap();
+    let case = dir.join("case.toml");
+    std::fs::write(
+        &case,
+        "[design.image]\nfile = \"root.stl\"\nunits = \"mm\"\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = valsalva()
+        .arg("design")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("image fit:"), "{stdout}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let rms = m["image_fit"]["rms_distance_cm"].as_f64().unwrap();
+    let max = m["image_fit"]["max_distance_cm"].as_f64().unwrap();
+    // Without noise: the 36 × 30 surface's approximation error of the C¹ root.
+    assert!(rms < 2e-3 && max < 5e-3, "rms {rms}, max {max}");
+    // The leaflets on the fitted root are those on the default one to the fit's accuracy.
+    let h = m["leaflets"][0]["height_cm"].as_f64().unwrap();
+    assert!((h - 1.95).abs() < 5e-3, "height {h}");
+    assert!(m["volumes"]["min_scaled_jacobian_lumen"].as_f64().unwrap() >= 0.2);
+    // A hole in the wall.
+    let n = mesh.triangles.len();
+    mesh.triangles.drain(n / 2 + 2 * 80..n / 2 + 2 * 80 + 4);
+    mesh.write_stl(&dir.join("root.stl")).unwrap();
+    let out2 = dir.join("out2");
+    let o = valsalva()
+        .arg("design")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out2)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("design.image") && err.contains("open surface"),
+        "{err}"
+    );
+    assert!(!out2.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
