@@ -31,6 +31,8 @@
 //!   `lumen`, `wall_outer`, `leaflet_1..3`, in the geometry-file format of `iga::io` (the one
 //!   source of geometry for the solvers: a fluid case reads `mesh.file = "geometry.json"`);
 //! - `leaflets.stl` (cm), `design.igs` (IGES 5.3, entity 128), `design.xdmf` + `design.h5`;
+//! - `design.png`: a picture of the root, the leaflets, their curves and the key points
+//!   ([`crate::picture`]);
 //! - `metrics.json`: the design, the key points, each leaflet's [`LeafletMetrics`] and the
 //!   volumes' [`VolumeStats`] (element counts, minimum scaled Jacobian, volume check).
 
@@ -417,6 +419,9 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
         &all,
         &["LUMEN", "WALL", "LEAFLET1", "LEAFLET2", "LEAFLET3"],
     )?;
+    files.push(path);
+    let path = dir.join("design.png");
+    crate::picture::write_png(&path, &d.lumen, &d.leaflets, &d.keys)?;
     files.push(path);
     crate::export::write_xdmf(dir, "design", &all, 2)?;
     files.push(dir.join("design.xdmf"));

@@ -11,6 +11,7 @@ pub mod fit;
 pub mod iges;
 pub mod leaflets;
 pub mod metrics;
+pub mod picture;
 pub mod root;
 pub mod volume;
 pub mod wall;

@@ -21,6 +21,7 @@ fn the_default_design_writes_its_files() {
         "design.igs",
         "design.xdmf",
         "design.h5",
+        "design.png",
         "metrics.json",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
