@@ -28,7 +28,9 @@
 //! [`write`] puts into the output directory:
 //! - `geometry.json`: the volumes `lumen` (the fluid's mesh; boundaries `inlet`, `outlet`,
 //!   `lumen`) and `wall` (the artery's; `inner`, `outer`, `inlet`, `outlet`), and the surfaces
-//!   `lumen`, `wall_outer`, `leaflet_1..3`, in the geometry-file format of `iga::io` (the one
+//!   `lumen`, `wall_outer`, `leaflet_1..3` and `leaflet_1..3_extended` (each leaflet with its
+//!   fictitious extension into the wall: the leaflet is its parameter square [0, 1]², between
+//!   double knots), in the geometry-file format of `iga::io` (the one
 //!   source of geometry for the solvers: a fluid case reads `mesh.file = "geometry.json"`);
 //! - `leaflets.stl` (cm), `design.igs` (IGES 5.3, entity 128), `design.xdmf` + `design.h5`;
 //! - `design.png`: a picture of the root, the leaflets, their curves and the key points
@@ -45,7 +47,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::GeometryError;
 use crate::fit::{Fit, FitParams};
-use crate::leaflets::{Design, LeafletCurves, leaflet_surface};
+use crate::leaflets::{Design, LeafletCurves, extended_leaflet, leaflet_surface};
 use crate::metrics::{LeafletMetrics, leaflet_metrics};
 use crate::root::{KeyPoints, Root, RootParams};
 use crate::volume::{VolumeParams, VolumeStats, Volumes};
@@ -69,6 +71,8 @@ pub struct DesignCase {
     pub leaflet_elements: [usize; 2],
     /// Wall thickness (cm).
     pub wall_thickness: f64,
+    /// Depth (cm) of the leaflets' fictitious extension into the wall (less than the wall).
+    pub leaflet_extension: f64,
     /// Build the lumen and wall volumes.
     pub volumes: bool,
     /// Their resolution and construction.
@@ -87,6 +91,7 @@ impl Default for DesignCase {
             lumen_elements: [36, 30],
             leaflet_elements: [21, 29],
             wall_thickness: 0.25,
+            leaflet_extension: 0.125,
             volumes: true,
             volume: VolumeParams::default(),
             image: None,
@@ -136,6 +141,8 @@ pub struct DesignOutput {
     pub keys: KeyPoints,
     /// Each leaflet's curves and surface.
     pub leaflets: Vec<(LeafletCurves, NurbsSurface<3>)>,
+    /// Each leaflet's fictitious extension into the wall ([`extended_leaflet`]).
+    pub extensions: Vec<NurbsSurface<3>>,
     /// Each leaflet's metrics.
     pub metrics: Vec<LeafletMetrics>,
     /// The lumen and wall volumes (unless the case turned them off).
@@ -206,6 +213,19 @@ pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryE
         .iter()
         .map(|(c, s)| leaflet_metrics(c, s))
         .collect();
+    if case.leaflet_extension >= case.wall_thickness {
+        return Err(GeometryError::param(
+            "design.leaflet_extension",
+            format!(
+                "{} cm must be less than the wall thickness {} cm (the extension stays in the wall)",
+                case.leaflet_extension, case.wall_thickness
+            ),
+        ));
+    }
+    let extensions = leaflets
+        .iter()
+        .map(|(_, s)| extended_leaflet(s, &lumen, case.leaflet_extension))
+        .collect::<Result<Vec<_>, _>>()?;
     let volumes = if case.volumes {
         let v = crate::volume::build(
             &lumen,
@@ -233,6 +253,7 @@ pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryE
         wall,
         keys,
         leaflets,
+        extensions,
         metrics,
         volumes,
         fit,
@@ -399,6 +420,12 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
             SurfaceSpec::from_surface(s, &none),
         );
     }
+    for (k, s) in d.extensions.iter().enumerate() {
+        g.surfaces.insert(
+            format!("leaflet_{}_extended", k + 1),
+            SurfaceSpec::from_surface(s, &none),
+        );
+    }
     if let Some(v) = &d.volumes {
         g.volumes
             .insert("lumen".into(), VolumeSpec::from_multipatch(&v.lumen()?));
@@ -486,6 +513,10 @@ mod tests {
         let g = GeometryFile::read(&dir.join("geometry.json")).unwrap();
         let (l1, _) = g.surfaces["leaflet_1"].build("leaflet_1").unwrap();
         assert_eq!(l1.points(), d.leaflets[0].1.points());
+        let (x1, _) = g.surfaces["leaflet_1_extended"]
+            .build("leaflet_1_extended")
+            .unwrap();
+        assert_eq!(x1.points(), d.extensions[0].points());
         let igs = std::fs::read_to_string(dir.join("design.igs")).unwrap();
         let back = crate::iges::from_iges(&igs).unwrap();
         assert_eq!(back.len(), 5);
@@ -549,6 +580,8 @@ mod tests {
         );
         let cross = err("[design]\nx1 = -0.6");
         assert!(cross.contains("design.x1/x2/x3"), "{cross}");
+        let ext = err("[design]\nleaflet_extension = 0.3");
+        assert!(ext.starts_with("design.leaflet_extension"), "{ext}");
         let wall = err("[design]\nwall_thickness = -1.0");
         assert!(wall.starts_with("design.wall_thickness"), "{wall}");
         let morph = err("[design.volume]\naround = 12\nmorph_around = 5");

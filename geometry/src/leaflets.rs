@@ -14,6 +14,7 @@
 
 use iga::curve::NurbsCurve;
 use iga::knots::KnotVector;
+use iga::surface::NurbsSurface;
 
 use crate::GeometryError;
 use crate::root::KeyPoints;
@@ -25,6 +26,10 @@ fn sub(a: &V3, b: &V3) -> V3 {
 }
 fn dot(a: &V3, b: &V3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[cfg(test)]
+fn norm(a: &V3) -> f64 {
+    dot(a, a).sqrt()
 }
 fn unit(a: &V3) -> V3 {
     let l = dot(a, a).sqrt();
@@ -257,6 +262,142 @@ fn arc_length(c: &NurbsCurve<3>) -> f64 {
         .sum()
 }
 
+/// The fictitious smooth extension of a leaflet surface `s` (s across, t from the attachment
+/// to the free edge, on [0, 1]²) beyond its attached edges s = 0, s = 1 and t = 0 into the
+/// artery wall, whose inner surface is `lumen` (paper §2.2, Fig. 8: the penalty coupling of
+/// eq. 12 is integrated where the extended mid-surface lies in the wall; the extension is not
+/// part of the leaflet).
+///
+/// The leaflet often leaves the wall nearly tangentially (at the commissures), so continuing
+/// it straight would skim along the lumen. The extension therefore starts tangent to the
+/// leaflet and bends into the wall: with (s̄, t̄) the nearest point of [0, 1]² and
+/// (Δs, Δt) = (s − s̄, t − t̄),
+/// ```text
+/// F = S + Δs S_s + Δt S_t + Δs Δt S_st                         (first-order continuation)
+///   + Δs² (A(t̄) + Δt A′(t̄)) + Δt² (B(s̄) + Δs B′(s̄))          (bending),
+/// A = (d N − δ S_s)/δ² at s = 1, (d N + δ S_s)/δ² at s = 0,  B = (d N + δ S_t)/δ² at t = 0,
+/// ```
+/// all at (s̄, t̄), with N the lumen's outward unit normal at the edge (interpolated along it in
+/// the leaflet's own spline space) and δ the parametric width of the extension element (`depth`
+/// over the edge's mean parametric speed). The far rims sit at S + d N: `depth` deep in the wall
+/// along its normal. F is C¹ across the edges and, on knot vectors extended by one element at
+/// each attached side with double knots at 0 and 1, lies in the spline space; its interpolant
+/// at the Greville points is F itself, so the extended surface equals the leaflet on [0, 1]².
+///
+/// # Errors
+/// [`GeometryError::Parameter`] (`design.leaflet_extension`) for a depth that is not
+/// positive; interpolation errors.
+pub fn extended_leaflet(
+    s: &NurbsSurface<3>,
+    lumen: &NurbsSurface<3>,
+    depth: f64,
+) -> Result<NurbsSurface<3>, GeometryError> {
+    use std::f64::consts::PI;
+    if !(depth.is_finite() && depth > 0.0) {
+        return Err(GeometryError::param(
+            "design.leaflet_extension",
+            format!("must be a positive length (cm), got {depth}"),
+        ));
+    }
+    let (ku, kv) = s.knot_vectors();
+    let (p, q) = (ku.degree(), kv.degree());
+    let es = std::cell::RefCell::new(s.workspace(2));
+    let deriv = |u: f64, v: f64| s.derivatives_with(u, v, &mut es.borrow_mut());
+    let speed = |uv: &dyn Fn(f64) -> (f64, f64), dir: usize| -> f64 {
+        (0..=32)
+            .map(|k| {
+                let (u, v) = uv(k as f64 / 32.0);
+                let d = deriv(u, v).d1[dir];
+                dot(&d, &d).sqrt()
+            })
+            .sum::<f64>()
+            / 33.0
+    };
+    let dl = depth / speed(&|t| (0.0, t), 0);
+    let dr = depth / speed(&|t| (1.0, t), 0);
+    let db = depth / speed(&|t| (t, 0.0), 1);
+    // The lumen's outward normal at a point of it (closest-point projection).
+    let el = std::cell::RefCell::new(lumen.workspace(2));
+    let mut le = lumen.workspace(0);
+    let (z0, z1) = (
+        lumen.point_with(0.0, 0.0, &mut le)[2],
+        lumen.point_with(0.0, 1.0, &mut le)[2],
+    );
+    let normal = |x: &V3| -> V3 {
+        let guess = [
+            (x[1].atan2(x[0]) / (2.0 * PI)).rem_euclid(1.0),
+            ((x[2] - z0) / (z1 - z0)).clamp(0.0, 1.0),
+        ];
+        let mut e = el.borrow_mut();
+        let (uv, _) = crate::fit::closest_point(lumen, x, guess, &mut e);
+        crate::wall::point_and_normal(lumen, uv[0], uv[1], &mut e).1
+    };
+    // A bending coefficient along an edge, interpolated in the edge's spline space (a surface
+    // of one linear element across, evaluated on its first edge).
+    let line = KnotVector::uniform(1, 1);
+    let bend = |k: &KnotVector, f: &dyn Fn(f64) -> V3| {
+        NurbsSurface::interpolate(k.clone(), line.clone(), |t, _| f(t))
+    };
+    let a_left = bend(kv, &|t| {
+        let d = deriv(0.0, t);
+        let n = normal(&d.x);
+        std::array::from_fn(|c| (depth * n[c] + dl * d.d1[0][c]) / (dl * dl))
+    })?;
+    let a_right = bend(kv, &|t| {
+        let d = deriv(1.0, t);
+        let n = normal(&d.x);
+        std::array::from_fn(|c| (depth * n[c] - dr * d.d1[0][c]) / (dr * dr))
+    })?;
+    let b_bottom = bend(ku, &|t| {
+        let d = deriv(t, 0.0);
+        let n = normal(&d.x);
+        std::array::from_fn(|c| (depth * n[c] + db * d.d1[1][c]) / (db * db))
+    })?;
+    let extend = |k: &KnotVector, deg: usize, lo: f64, hi: Option<f64>| {
+        let inner = &k.knots()[deg + 1..k.knots().len() - deg - 1];
+        let mut out = Vec::new();
+        out.extend(std::iter::repeat_n(-lo, deg + 1));
+        out.extend(std::iter::repeat_n(0.0, deg - 1));
+        out.extend_from_slice(inner);
+        if let Some(d) = hi {
+            out.extend(std::iter::repeat_n(1.0, deg - 1));
+            out.extend(std::iter::repeat_n(1.0 + d, deg + 1));
+        } else {
+            out.extend(std::iter::repeat_n(1.0, deg + 1));
+        }
+        KnotVector::new(deg, out)
+    };
+    let kue = extend(ku, p, dl, Some(dr))?;
+    let kve = extend(kv, q, db, None)?;
+    let (ea, eb) = (
+        std::cell::RefCell::new(a_left.workspace(2)),
+        std::cell::RefCell::new(b_bottom.workspace(2)),
+    );
+    let ext = NurbsSurface::interpolate(kue, kve, |u, v| {
+        let (ub, vb) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
+        let (du, dv) = (u - ub, v - vb);
+        let d = deriv(ub, vb);
+        let mut f: V3 = std::array::from_fn(|c| {
+            d.x[c] + du * d.d1[0][c] + dv * d.d1[1][c] + du * dv * d.d2[1][c]
+        });
+        if du != 0.0 {
+            let a = if du < 0.0 { &a_left } else { &a_right };
+            let g = a.derivatives_with(vb, 0.0, &mut ea.borrow_mut());
+            for (c, fc) in f.iter_mut().enumerate() {
+                *fc += du * du * (g.x[c] + dv * g.d1[0][c]);
+            }
+        }
+        if dv != 0.0 {
+            let g = b_bottom.derivatives_with(ub, 0.0, &mut eb.borrow_mut());
+            for (c, fc) in f.iter_mut().enumerate() {
+                *fc += dv * dv * (g.x[c] + du * g.d1[0][c]);
+            }
+        }
+        f
+    })?;
+    Ok(ext)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -266,6 +407,87 @@ mod tests {
         let root = Root::new(RootParams::default()).unwrap();
         let s = root.lumen_surface(36, 30).unwrap();
         root.key_points(&s)
+    }
+
+    /// The extension equals the leaflet on [0, 1]², leaves the attachment C¹ (one-sided
+    /// difference quotients match ∂S/∂s), and reaches into the wall: its outer rims lie
+    /// `depth` beyond the lumen (radially, to 10 %: the normal is not quite radial).
+    #[test]
+    fn the_extension_continues_the_leaflet_into_the_wall() {
+        let root = Root::new(RootParams::default()).unwrap();
+        let lumen = root.lumen_surface(36, 30).unwrap();
+        let keys = root.key_points(&lumen);
+        let (_, s) = leaflet_surface(&lumen, &keys, 0, &Design::PAPER, 21, 29).unwrap();
+        let depth = 0.125;
+        let x = extended_leaflet(&s, &lumen, depth).unwrap();
+        let (mut es, mut ex) = (s.workspace(2), x.workspace(2));
+        let mut same = 0.0f64;
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (u, v) = (i as f64 / 20.0, j as f64 / 20.0);
+                let (a, b) = (s.point_with(u, v, &mut es), x.point_with(u, v, &mut ex));
+                same = same.max(norm(&sub(&a, &b)));
+            }
+        }
+        assert!(
+            same < 1e-10,
+            "extension differs from the leaflet by {same:e}"
+        );
+        let h = 1e-6;
+        for j in 1..10 {
+            let v = j as f64 / 10.0;
+            let d = s.derivatives_with(0.0, v, &mut es).d1[0];
+            let fd = sub(
+                &x.point_with(0.0, v, &mut ex),
+                &x.point_with(-h, v, &mut ex),
+            )
+            .map(|c| c / h);
+            assert!(
+                norm(&sub(&fd, &d)) < 1e-4 * norm(&d),
+                "C¹ at s = 0, t = {v}"
+            );
+        }
+        // The far rims: s at the first knot, s at the last, t at the first.
+        let (ku, kv) = x.knot_vectors();
+        let ((u0, u1), (v0, _)) = (ku.domain(), kv.domain());
+        let mut rims = Vec::new();
+        for k in 0..=40 {
+            let t = k as f64 / 40.0;
+            rims.push(x.point_with(u0, t, &mut ex));
+            rims.push(x.point_with(u1, t, &mut ex));
+            rims.push(x.point_with(t, v0, &mut ex));
+        }
+        let depths: Vec<f64> = rims
+            .iter()
+            .map(|p| p[0].hypot(p[1]) - root.radius(p[1].atan2(p[0]), p[2]))
+            .collect();
+        let (lo, hi) = depths
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), d| {
+                (a.min(*d), b.max(*d))
+            });
+        // Half way out the extension bends in: it does not cut back into the lumen.
+        let half = (0..=40)
+            .flat_map(|k| {
+                let t = k as f64 / 40.0;
+                [(0.5 * u0, t), (0.5 * (1.0 + u1), t), (t, 0.5 * v0)]
+            })
+            .map(|(u, v)| {
+                let p = x.point_with(u, v, &mut ex);
+                p[0].hypot(p[1]) - root.radius(p[1].atan2(p[0]), p[2])
+            })
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("half way: depth ≥ {half:.4} cm");
+        assert!(
+            half > 0.0,
+            "half way out the extension is {half} cm inside the lumen"
+        );
+        eprintln!("extension rims: radial depth into the wall {lo:.4} … {hi:.4} cm");
+        assert!(
+            (lo - depth).abs() < 0.1 * depth && (hi - depth).abs() < 0.1 * depth,
+            "rims {lo} … {hi} cm beyond the lumen"
+        );
+        assert!(extended_leaflet(&s, &lumen, 0.0).is_err());
     }
 
     /// Each free edge passes through p₁ and p₂; p_f and p_b sit at the prescribed offsets.
