@@ -75,6 +75,11 @@ pub struct Case {
     pub output: Output,
     /// Verification metadata (read by `valsalva verify`, ignored by `run`).
     pub verify: Option<toml::Table>,
+    /// A valve design built once before the run (`[design]`, as `valsalva design` reads it):
+    /// its files go to `<out>/design/`, and a participant's string parameter `"$design/NAME"`
+    /// names the file NAME there (e.g. `mesh.file = "$design/geometry.json"`), so that every
+    /// process reads the one geometry and none rebuilds it.
+    pub design: Option<geometry::design::DesignCase>,
     /// Directory of the case file (not in the file).
     #[serde(skip)]
     pub dir: PathBuf,
@@ -416,6 +421,45 @@ impl Case {
         }
     }
 
+    /// Builds the case's `[design]` (files relative to the case file) into `dir` and points
+    /// every participant parameter `"$design/NAME"` at `dir/NAME`. Without a `[design]`
+    /// nothing happens (a `"$design/…"` parameter is refused by [`validate`](Self::validate)).
+    ///
+    /// # Errors
+    /// [`CaseError`] naming the design field at fault (e.g. `design.x1/x2/x3` for leaflets
+    /// that would intersect) or the file that could not be written.
+    pub fn build_design(
+        &mut self,
+        dir: &Path,
+    ) -> Result<Option<geometry::design::DesignOutput>, CaseError> {
+        let Some(d) = &self.design else {
+            return Ok(None);
+        };
+        let geo = |e: geometry::GeometryError| match e {
+            geometry::GeometryError::Parameter { field, detail } => self.err(field, detail),
+            e => self.err("design", e.to_string()),
+        };
+        let built = geometry::design::build_in(d, &self.dir).map_err(geo)?;
+        geometry::design::write(&built, dir).map_err(geo)?;
+        let abs = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+        fn point(v: &mut toml::Value, dir: &Path) {
+            match v {
+                toml::Value::String(s) => {
+                    if let Some(rest) = s.strip_prefix("$design/") {
+                        *s = dir.join(rest).display().to_string();
+                    }
+                }
+                toml::Value::Array(a) => a.iter_mut().for_each(|x| point(x, dir)),
+                toml::Value::Table(t) => t.iter_mut().for_each(|(_, x)| point(x, dir)),
+                _ => {}
+            }
+        }
+        for p in &mut self.participant {
+            p.params.iter_mut().for_each(|(_, v)| point(v, &abs));
+        }
+        Ok(Some(built))
+    }
+
     /// Every field name with its producer.
     pub fn fields(&self) -> BTreeMap<String, Producer> {
         let mut f = BTreeMap::new();
@@ -472,6 +516,24 @@ impl Case {
     /// # Errors
     /// The first problem found.
     pub fn validate(&self) -> Result<(), CaseError> {
+        if self.design.is_none() {
+            fn refers(v: &toml::Value) -> bool {
+                match v {
+                    toml::Value::String(s) => s.starts_with("$design/"),
+                    toml::Value::Array(a) => a.iter().any(refers),
+                    toml::Value::Table(t) => t.values().any(refers),
+                    _ => false,
+                }
+            }
+            for (i, p) in self.participant.iter().enumerate() {
+                if let Some((k, _)) = p.params.iter().find(|(_, v)| refers(v)) {
+                    return Err(self.err(
+                        format!("participant[{i}].params.{k}"),
+                        "names a \"$design/…\" file, but the case has no [design] table",
+                    ));
+                }
+            }
+        }
         let t = &self.time;
         if !(t.dt.is_finite() && t.dt > 0.0) {
             return Err(self.err(

@@ -188,12 +188,18 @@ fn main() -> ExitCode {
             stubs,
             bin_dir,
         } => {
+            // A design is built into a scratch directory (removed after) for the participants
+            // to check their files against.
+            let scratch =
+                std::env::temp_dir().join(format!("valsalva-check-{}", std::process::id()));
             let r = Case::load(&case).and_then(|mut c| {
                 for s in &stubs {
                     c.apply_stub(s)?;
                 }
+                c.build_design(&scratch.join("design"))?;
                 Ok(c)
             });
+            let _cleanup = RemoveOnDrop(scratch);
             let c = match r {
                 Ok(c) => c,
                 Err(e) => {
@@ -375,4 +381,13 @@ fn design(case: Option<&std::path::Path>, out: &std::path::Path) -> ExitCode {
         println!("wrote {}", f.display());
     }
     ExitCode::SUCCESS
+}
+
+/// Removes a scratch directory when dropped.
+struct RemoveOnDrop(std::path::PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }

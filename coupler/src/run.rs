@@ -1133,6 +1133,9 @@ pub fn run_file(
     for s in stubs {
         case.apply_stub(s).map_err(|e| (e.into(), None))?;
     }
+    // The design, once, before any process starts; the participants read its files.
+    case.build_design(&opts.out_dir.join("design"))
+        .map_err(|e| (e.into(), None))?;
     // Remains of runs whose coupler was killed outright (nobody left to clean up after them).
     protocol::ipc::purge_stale_runs(&protocol::ipc::default_root());
     let mut launcher =

@@ -1,6 +1,6 @@
 //! `valsalva design`: the default design and a refused one, through the command.
 
-use valsalva_tests::{scratch, valsalva};
+use valsalva_tests::{last_field_value, run_case, scratch, valsalva};
 
 /// The default design writes every file, and the geometry file's leaflets are the ones the
 /// metrics describe (their area, from the surfaces read back, equals the printed metrics').
@@ -185,4 +185,93 @@ fn a_design_from_an_stl() {
     );
     assert!(!out2.exists());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `valsalva run` builds a case's `[design]` once into `out/design/` and the fluid reads its
+/// lumen volume there (`mesh.file = "$design/geometry.json"`): pressure-driven flow through the
+/// root into a resistance R = 2,000 dyn s/cm⁵ settles to Q = p_in/(R + R_root), R_root < 1e-4 R
+/// (a Poiseuille estimate 8μL/(πr⁴) over the root's 5.55 cm at r ≥ 1.43 cm: 0.1 dyn s/cm⁵).
+/// A `"$design/…"` file in a case without `[design]` is refused.
+#[test]
+fn a_run_builds_its_design_once_and_the_fluid_reads_it() {
+    let dir = scratch("design-run");
+    let out = dir.join("out");
+    let case = r#"
+[case]
+name = "design-flow"
+description = "Fluid through the design's lumen"
+
+[time]
+dt = 0.005
+steps = 20
+rho_inf = 0.5
+
+[design]
+x1 = 0.05
+leaflet_elements = [8, 8]
+[design.volume]
+around = 3
+morph_around = 3
+radial = 1
+wall = 1
+axial = 15
+morph_axial = 15
+
+[[participant]]
+name = "lv"
+role = "artery"
+kind = "prescribed"
+writes = ["inlet_pressure"]
+reads = ["outlet_flow_rate"]
+[participant.params.outputs.inlet_pressure]
+len = 1
+table = [[0.0, 0.0], [0.02, 20.0]]
+
+[[participant]]
+name = "fluid"
+role = "fluid"
+kind = "solver"
+reads = ["inlet_pressure"]
+writes = ["outlet_flow_rate"]
+[participant.params]
+density = 1.0
+viscosity = 0.03
+output_every = 20
+[participant.params.mesh]
+file = "$design/geometry.json"
+[[participant.params.boundary]]
+face = "lumen"
+kind = "noslip"
+[[participant.params.boundary]]
+face = "inlet"
+kind = "pressure"
+input = "inlet_pressure"
+backflow = 0.0
+[[participant.params.boundary]]
+face = "outlet"
+kind = "resistance"
+r = 2000.0
+
+[coupling]
+max_iterations = 1
+"#;
+    let o = run_case(&dir, case, "run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["geometry.json", "metrics.json", "design.png"] {
+        assert!(out.join("design").join(f).is_file(), "design/{f}");
+    }
+    let q = last_field_value(&out, "fluid", "outlet_flow_rate");
+    let want = 20.0 / 2000.0;
+    assert!((q / want - 1.0).abs() < 1e-3, "Q {q} against {want}");
+    // Without the [design] table the reference is refused, naming the parameter.
+    let start = case.find("[design]").unwrap();
+    let end = case.find("[[participant]]").unwrap();
+    let bare = format!("{}{}", &case[..start], &case[end..]);
+    let o = run_case(&dir, &bare, "check");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("participant[1].params.mesh") && err.contains("$design"),
+        "{err}"
+    );
 }
