@@ -18,10 +18,11 @@
 //! [design.volume]         # VolumeParams: the paper's resolution by default, e.g.
 //! around = 12             # elements per quarter turn
 //! [design.image]          # an image-based root instead of the default one (FitParams)
-//! file = "root.stl"       # relative to the case file
+//! file = "root.stl"       # or .vtk / .vtp; relative to the case file
 //! units = "mm"
 //! ```
-//! With `[design.image]` the lumen surface is the least-squares fit of the STL ([`crate::fit`],
+//! With `[design.image]` the lumen surface is the least-squares fit of the STL or VTK PolyData
+//! surface ([`crate::fit`],
 //! `lumen_elements` elements); the key points sit on it at `[design.root]`'s commissure azimuths
 //! and heights (z = 0 at the annulus, `inlet_length` above the inlet rim), and the leaflets are
 //! checked against it.
@@ -182,7 +183,7 @@ pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryE
                     "the STL to fit is missing".into(),
                 ));
             };
-            let f = crate::fit::fit_stl(&dir.join(file), case.lumen_elements, img).map_err(
+            let f = crate::fit::fit_file(&dir.join(file), case.lumen_elements, img).map_err(
                 |e| match e {
                     GeometryError::Parameter { field, detail } if field.starts_with("image") => {
                         GeometryError::Parameter {

@@ -1,8 +1,9 @@
 //! Image-based roots (paper §2.1.1; Morganti et al. 2015): a segmented lumen surface, as a
-//! triangulation (STL, as vmtk writes it), fitted by a least-squares quadratic NURBS obtained
-//! by mapping a primitive tube onto it.
+//! triangulation (STL, or VTK PolyData as vmtk writes it: legacy `.vtk` or XML `.vtp`, through
+//! `vtkio`; polygons are split into fans), fitted by a least-squares quadratic NURBS obtained by
+//! mapping a primitive tube onto it.
 //!
-//! **Checks and repairs.** [`TriMesh::read_stl`] welds the file's vertices (within 1e-7 of the
+//! **Checks and repairs.** [`TriMesh::read`] welds the file's vertices (within 1e-7 of the
 //! bounding box), and [`TriMesh::prepare`] then:
 //! - drops degenerate (zero-area) triangles (a repair, reported);
 //! - refuses a non-manifold surface (an edge of more than two triangles), naming the edge;
@@ -145,6 +146,126 @@ fn bad(detail: String) -> GeometryError {
 }
 
 impl TriMesh {
+    /// Reads a surface by its extension: `.stl` ([`read_stl`](Self::read_stl)), `.vtk` or
+    /// `.vtp` ([`read_vtk`](Self::read_vtk)).
+    ///
+    /// # Errors
+    /// As those; `image.file` for another extension.
+    pub fn read(path: &Path, units: &str) -> Result<Self, GeometryError> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("stl") => Self::read_stl(path, units),
+            Some("vtk" | "vtp") => Self::read_vtk(path, units),
+            _ => Err(GeometryError::param(
+                "image.file",
+                format!("{}: give an .stl, .vtk or .vtp surface", path.display()),
+            )),
+        }
+    }
+
+    /// Reads the polygons of VTK PolyData (legacy or XML, one or more pieces) in `units`,
+    /// splitting each polygon into a fan of triangles and welding coincident vertices.
+    ///
+    /// # Errors
+    /// [`GeometryError::Io`] for a file that cannot be read or is not PolyData with polygons.
+    pub fn read_vtk(path: &Path, units: &str) -> Result<Self, GeometryError> {
+        use vtkio::model::DataSet;
+        let scale = unit_scale(units)?;
+        let io = |detail: String| GeometryError::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::other(detail),
+        };
+        let mut vtk = vtkio::Vtk::import(path).map_err(|e| io(e.to_string()))?;
+        vtk.load_all_pieces().map_err(|e| io(e.to_string()))?;
+        let DataSet::PolyData { pieces, .. } = vtk.data else {
+            return Err(io("not VTK PolyData (a surface)".into()));
+        };
+        let mut vertices: Vec<[f64; 3]> = Vec::new();
+        let mut triangles = Vec::new();
+        for piece in pieces {
+            let p = piece
+                .into_loaded_piece_data(None)
+                .map_err(|e| io(e.to_string()))?;
+            let off = vertices.len();
+            let xyz: Vec<f64> = p
+                .points
+                .cast_into()
+                .ok_or_else(|| io("points are not numbers".into()))?;
+            vertices.extend(
+                xyz.chunks_exact(3)
+                    .map(|c| [c[0] * scale, c[1] * scale, c[2] * scale]),
+            );
+            let Some(polys) = p.polys else { continue };
+            let (offsets, conn) = {
+                let (conn, offs) = polys.into_xml();
+                (offs, conn)
+            };
+            let mut start = 0usize;
+            for end in offsets {
+                let end = end as usize;
+                if end == 0 {
+                    continue; // a leading zero
+                }
+                let cell = &conn[start..end];
+                for k in 1..cell.len().saturating_sub(1) {
+                    triangles.push([cell[0], cell[k], cell[k + 1]].map(|i| off + i as usize));
+                }
+                start = end;
+            }
+        }
+        if let Some(bad) = triangles.iter().flatten().find(|&&i| i >= vertices.len()) {
+            return Err(io(format!(
+                "a polygon names point {bad} of {}",
+                vertices.len()
+            )));
+        }
+        Ok(Self {
+            vertices,
+            triangles,
+        }
+        .welded())
+    }
+
+    /// Writes legacy ASCII VTK PolyData (cm): the format vmtk reads and writes.
+    ///
+    /// # Errors
+    /// [`GeometryError::Io`].
+    pub fn write_vtk(&self, path: &Path) -> Result<(), GeometryError> {
+        use vtkio::model::{ByteOrder, DataSet, PolyDataPiece, Version, VertexNumbers, Vtk};
+        let vtk = Vtk {
+            version: Version::new_legacy(4, 2),
+            title: "valsalva lumen surface (cm)".into(),
+            byte_order: ByteOrder::BigEndian,
+            file_path: None,
+            data: DataSet::inline(PolyDataPiece {
+                points: self
+                    .vertices
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .collect::<Vec<f64>>()
+                    .into(),
+                polys: Some(VertexNumbers::Legacy {
+                    num_cells: self.triangles.len() as u32,
+                    vertices: self
+                        .triangles
+                        .iter()
+                        .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
+                        .collect(),
+                }),
+                ..Default::default()
+            }),
+        };
+        vtk.export_ascii(path).map_err(|e| GeometryError::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::other(e.to_string()),
+        })
+    }
+
     /// Reads a binary or ASCII STL in `units` (`cm`, `mm`, `m`), welding coincident vertices.
     ///
     /// # Errors
@@ -809,12 +930,13 @@ pub fn fit(
     })
 }
 
-/// Reads, checks, repairs and fits the STL at `path` with `elements` = (around, along).
+/// Reads, checks, repairs and fits the surface at `path` (STL or VTK PolyData) with
+/// `elements` = (around, along).
 ///
 /// # Errors
-/// As [`TriMesh::read_stl`], [`TriMesh::prepare`] and [`fit`].
-pub fn fit_stl(path: &Path, elements: [usize; 2], p: &FitParams) -> Result<Fit, GeometryError> {
-    let mut mesh = TriMesh::read_stl(path, &p.units)?;
+/// As [`TriMesh::read`], [`TriMesh::prepare`] and [`fit`].
+pub fn fit_file(path: &Path, elements: [usize; 2], p: &FitParams) -> Result<Fit, GeometryError> {
+    let mut mesh = TriMesh::read(path, &p.units)?;
     let scale = unit_scale(&p.units)?;
     let axis = p.axis.map(|a| a.map(|q| q.map(|x| x * scale)));
     let (repairs, frame) = mesh.prepare(axis)?;
@@ -884,7 +1006,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("root.stl");
         mesh.write_stl(&path).unwrap();
-        let fit = fit_stl(&path, [36, 30], &FitParams::default()).unwrap();
+        let fit = fit_file(&path, [36, 30], &FitParams::default()).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
         let dev = deviation(&root, &fit);
         eprintln!(
@@ -898,6 +1020,30 @@ mod tests {
         assert!(fit.frame.axes[2][2] > 1.0 - 1e-4, "{:?}", fit.frame);
         assert!(fit.frame.origin[2].abs() < 1e-3, "{:?}", fit.frame);
         assert!(fit.repairs.is_empty(), "{:?}", fit.repairs);
+    }
+
+    /// A VTK PolyData file (legacy ASCII, as vmtk writes it) reads back as the same surface as
+    /// the STL of it, and fits alike.
+    #[test]
+    fn vtk_polydata_reads_like_the_stl() {
+        let (_, mesh) = root_mesh();
+        let dir = std::env::temp_dir().join(format!("valsalva-vtk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        mesh.write_vtk(&dir.join("root.vtk")).unwrap();
+        mesh.write_stl(&dir.join("root.stl")).unwrap();
+        let a = TriMesh::read(&dir.join("root.vtk"), "cm").unwrap();
+        let b = TriMesh::read(&dir.join("root.stl"), "cm").unwrap();
+        assert_eq!(a.triangles.len(), b.triangles.len());
+        assert_eq!(a.vertices.len(), b.vertices.len());
+        let p = FitParams::default();
+        let fa = fit_file(&dir.join("root.vtk"), [36, 30], &p).unwrap();
+        let fb = fit_file(&dir.join("root.stl"), [36, 30], &p).unwrap();
+        assert!((fa.rms - fb.rms).abs() < 1e-6, "{} vs {}", fa.rms, fb.rms);
+        let e = TriMesh::read(&dir.join("root.obj"), "cm")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("image.file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// Without noise the fit's distances are the 36 × 30 surface's approximation error of the
