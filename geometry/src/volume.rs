@@ -270,8 +270,8 @@ fn with_patches(mp: &Multipatch, patches: Vec<NurbsVolume>) -> Result<Multipatch
 ///
 /// # Errors
 /// [`GeometryError::Parameter`] naming the `volume.*` field at fault (a resolution, a ratio),
-/// `wall.thickness`, or `volume.morph_around` when the morphing inverts an element (with the
-/// patch, element and place).
+/// `wall.thickness` (also when the morphing inverts a wall element: the offset folds), or
+/// `volume.morph_around` when it inverts a lumen element (with the patch, element and place).
 pub fn build(
     lumen: &NurbsSurface<3>,
     sinus: (f64, f64),
@@ -393,13 +393,24 @@ pub fn build(
         }
     }
     let morphed = coarse.deformed(&moved);
-    if let Err(e) = quality(&morphed, &[0, 1, 2, 3, 4, 5, 6, 7, 8]) {
-        return Err(bad(
-            "morph_around",
-            format!(
-                "the morphing onto the root inverts an element ({e}): refine the coarse mesh (morph_around, morph_axial) or shrink the core"
-            ),
-        ));
+    match quality(&morphed, &[0, 1, 2, 3, 4, 5, 6, 7, 8]) {
+        Err(e @ iga::IgaError::Jacobian { patch, .. }) if patch >= 5 => {
+            return Err(GeometryError::param(
+                "wall.thickness",
+                format!(
+                    "{thickness} cm: the morphing onto the root inverts a wall element ({e}): the wall's outer surface folds where the lumen is concave; a thinner wall is needed"
+                ),
+            ));
+        }
+        Err(e) => {
+            return Err(bad(
+                "morph_around",
+                format!(
+                    "the morphing onto the root inverts an element ({e}): refine the coarse mesh (morph_around, morph_axial) or shrink the core"
+                ),
+            ));
+        }
+        Ok(_) => {}
     }
     // 3. Refinement by knot insertion.
     let (ka, kz) = (p.around / ma, p.axial / p.morph_axial);
@@ -792,6 +803,31 @@ mod tests {
         }
         let e = build(&lumen, h, -0.1, &small()).unwrap_err().to_string();
         assert!(e.contains("wall.thickness"), "{e}");
+    }
+
+    /// A morphing that inverts an element is refused before any refinement, naming the
+    /// parameter: a wall as thick as the sinuses are deep folds its outer surface at the
+    /// commissures, where the lumen is concave (`wall.thickness`; an inverted lumen element
+    /// names the coarse mesh, `volume.morph_around`).
+    #[test]
+    fn an_inverting_morph_is_refused() {
+        let root = Root::new(RootParams::default()).unwrap();
+        let lumen = root.lumen_surface(36, 30).unwrap();
+        let mut first_bad = None;
+        for t in [0.25, 0.5, 0.75, 1.0, 1.5] {
+            match build(&lumen, (0.0, root.sinus_height()), t, &small()) {
+                Ok(_) => {}
+                Err(GeometryError::Parameter { field, detail }) => {
+                    assert_eq!(field, "wall.thickness", "{detail}");
+                    assert!(detail.contains("inverts a wall element"), "{detail}");
+                    first_bad = Some(t);
+                    break;
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+        eprintln!("first refused wall thickness: {first_bad:?} cm");
+        assert!(first_bad.is_some_and(|t| t > 0.25), "{first_bad:?}");
     }
 
     /// The paper's resolution (lumen 66,960 and wall 8,928 elements): `cargo test -p geometry
