@@ -33,7 +33,9 @@
 //!   fictitious extension into the wall: the leaflet is its parameter square [0, 1]², between
 //!   double knots), in the geometry-file format of `iga::io` (the one
 //!   source of geometry for the solvers: a fluid case reads `mesh.file = "geometry.json"`);
-//! - `leaflets.stl` (cm), `design.igs` (IGES 5.3, entity 128), `design.xdmf` + `design.h5`;
+//! - `leaflets.stl` (cm), `design.igs` (IGES 5.3, entity 128), `design.xdmf` + `design.h5`
+//!   (the surfaces), `lumen.xdmf`/`.h5` and `wall.xdmf`/`.h5` (the volumes, one hexahedron an
+//!   element, for ParaView);
 //! - `design.png`: a picture of the root, the leaflets, their curves and the key points
 //!   ([`crate::picture`]);
 //! - `metrics.json`: the design, the key points, each leaflet's [`LeafletMetrics`] and the
@@ -454,6 +456,13 @@ pub fn write(d: &DesignOutput, dir: &Path) -> Result<Vec<PathBuf>, GeometryError
     crate::export::write_xdmf(dir, "design", &all, 2)?;
     files.push(dir.join("design.xdmf"));
     files.push(dir.join("design.h5"));
+    if let Some(v) = &d.volumes {
+        for (stem, mp) in [("lumen", v.lumen()?), ("wall", v.wall()?)] {
+            crate::export::write_volume_xdmf(dir, stem, &mp, 1)?;
+            files.push(dir.join(format!("{stem}.xdmf")));
+            files.push(dir.join(format!("{stem}.h5")));
+        }
+    }
     // Metrics.
     let mut key_points = BTreeMap::new();
     for k in 0..3 {

@@ -22,6 +22,8 @@ fn the_default_design_writes_its_files() {
         "design.xdmf",
         "design.h5",
         "design.png",
+        "lumen.xdmf",
+        "wall.h5",
         "metrics.json",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
