@@ -120,6 +120,27 @@ pub fn write_xdmf(
     Ok(tess.num_points())
 }
 
+/// Writes the multipatch volume `mp` for ParaView as `dir/stem.xdmf` + `.h5`: each element
+/// split into n³ hexahedra whose corners lie on the NURBS (geometry only); returns the number
+/// of points.
+///
+/// # Errors
+/// An output error naming the file.
+pub fn write_volume_xdmf(
+    dir: &Path,
+    stem: &str,
+    mp: &iga::multipatch::Multipatch,
+    n: usize,
+) -> Result<usize, GeometryError> {
+    use iga::output::{Tessellation, XdmfWriter};
+    let tess = Tessellation::volume(mp, n.max(1));
+    let (x, _) = mp.global_points();
+    let geometry = tess.sample_points(&x);
+    let mut w = XdmfWriter::create(dir, stem, &tess, &geometry)?;
+    w.write_step(0.0, None, &[])?;
+    Ok(tess.num_points())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,25 +253,4 @@ mod tests {
             other => panic!("{other:?}"),
         }
     }
-}
-
-/// Writes the multipatch volume `mp` for ParaView as `dir/stem.xdmf` + `.h5`: each element
-/// split into n³ hexahedra whose corners lie on the NURBS (geometry only); returns the number
-/// of points.
-///
-/// # Errors
-/// An output error naming the file.
-pub fn write_volume_xdmf(
-    dir: &Path,
-    stem: &str,
-    mp: &iga::multipatch::Multipatch,
-    n: usize,
-) -> Result<usize, GeometryError> {
-    use iga::output::{Tessellation, XdmfWriter};
-    let tess = Tessellation::volume(mp, n.max(1));
-    let (x, _) = mp.global_points();
-    let geometry = tess.sample_points(&x);
-    let mut w = XdmfWriter::create(dir, stem, &tess, &geometry)?;
-    w.write_step(0.0, None, &[])?;
-    Ok(tess.num_points())
 }

@@ -277,3 +277,19 @@ max_iterations = 1
         "{err}"
     );
 }
+
+/// The paper's coarse background mesh M0: 9,360 elements in all (lumen 6,864, wall 2,496).
+#[test]
+fn the_m0_case_has_the_papers_coarse_resolution() {
+    let text = std::fs::read_to_string(valsalva_tests::repo().join("cases/design/x-star-m0.toml"))
+        .unwrap();
+    let case = geometry::design::DesignCase::parse(&text).unwrap();
+    let d = geometry::design::build(&case).unwrap();
+    let s = &d.volumes.unwrap().stats;
+    assert_eq!((s.lumen_elements, s.wall_elements), (6_864, 2_496));
+    assert_eq!(s.lumen_elements + s.wall_elements, 9_360);
+    assert!(
+        s.min_scaled_jacobian_lumen >= 0.2 && s.volume_error.abs() < 5e-3,
+        "{s:?}"
+    );
+}
