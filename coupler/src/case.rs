@@ -440,24 +440,77 @@ impl Case {
             e => self.err("design", e.to_string()),
         };
         let built = geometry::design::build_in(d, &self.dir).map_err(geo)?;
+        // A fresh directory: no file of an earlier design may be read by mistake.
+        if dir.exists() {
+            std::fs::remove_dir_all(dir)
+                .map_err(|e| self.err("design", format!("{}: {e}", dir.display())))?;
+        }
         geometry::design::write(&built, dir).map_err(geo)?;
         let abs = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
-        fn point(v: &mut toml::Value, dir: &Path) {
+        /// Points `"$design/NAME"` at `dir/NAME`; returns the first that names no file.
+        fn point(v: &mut toml::Value, dir: &Path) -> Option<String> {
             match v {
                 toml::Value::String(s) => {
-                    if let Some(rest) = s.strip_prefix("$design/") {
-                        *s = dir.join(rest).display().to_string();
-                    }
+                    let rest = s.strip_prefix("$design/")?.to_string();
+                    let full = dir.join(&rest);
+                    *s = full.display().to_string();
+                    (!full.is_file()).then_some(rest)
                 }
-                toml::Value::Array(a) => a.iter_mut().for_each(|x| point(x, dir)),
-                toml::Value::Table(t) => t.iter_mut().for_each(|(_, x)| point(x, dir)),
-                _ => {}
+                toml::Value::Array(a) => a.iter_mut().filter_map(|x| point(x, dir)).next(),
+                toml::Value::Table(t) => t.iter_mut().filter_map(|(_, x)| point(x, dir)).next(),
+                _ => None,
             }
         }
-        for p in &mut self.participant {
-            p.params.iter_mut().for_each(|(_, v)| point(v, &abs));
+        for i in 0..self.participant.len() {
+            let mut missing = None;
+            for (k, v) in self.participant[i].params.iter_mut() {
+                if let Some(name) = point(v, &abs) {
+                    missing.get_or_insert((k.clone(), name));
+                }
+            }
+            if let Some((k, name)) = missing {
+                return Err(self.err(
+                    format!("participant[{i}].params.{k}"),
+                    format!(
+                        "\"$design/{name}\": the design wrote no such file (it wrote: {})",
+                        std::fs::read_dir(dir)
+                            .map(|d| d
+                                .filter_map(|e| e
+                                    .ok()
+                                    .map(|e| e.file_name().to_string_lossy().into_owned()))
+                                .collect::<Vec<_>>()
+                                .join(", "))
+                            .unwrap_or_default()
+                    ),
+                ));
+            }
         }
         Ok(Some(built))
+    }
+
+    /// Refuses a participant parameter that still names a `"$design/…"` file (before
+    /// [`build_design`](Self::build_design), or without a `[design]` table).
+    ///
+    /// # Errors
+    /// [`CaseError`] naming `participant[i].params.KEY`.
+    pub fn check_design_resolved(&self) -> Result<(), CaseError> {
+        fn refers(v: &toml::Value) -> bool {
+            match v {
+                toml::Value::String(s) => s.starts_with("$design/"),
+                toml::Value::Array(a) => a.iter().any(refers),
+                toml::Value::Table(t) => t.values().any(refers),
+                _ => false,
+            }
+        }
+        for (i, p) in self.participant.iter().enumerate() {
+            if let Some((k, _)) = p.params.iter().find(|(_, v)| refers(v)) {
+                return Err(self.err(
+                    format!("participant[{i}].params.{k}"),
+                    "names a \"$design/…\" file the design was not built for (run it through `valsalva run` or `valsalva check`)",
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Every field name with its producer.
@@ -517,22 +570,12 @@ impl Case {
     /// The first problem found.
     pub fn validate(&self) -> Result<(), CaseError> {
         if self.design.is_none() {
-            fn refers(v: &toml::Value) -> bool {
-                match v {
-                    toml::Value::String(s) => s.starts_with("$design/"),
-                    toml::Value::Array(a) => a.iter().any(refers),
-                    toml::Value::Table(t) => t.values().any(refers),
-                    _ => false,
-                }
-            }
-            for (i, p) in self.participant.iter().enumerate() {
-                if let Some((k, _)) = p.params.iter().find(|(_, v)| refers(v)) {
-                    return Err(self.err(
-                        format!("participant[{i}].params.{k}"),
-                        "names a \"$design/…\" file, but the case has no [design] table",
-                    ));
-                }
-            }
+            self.check_design_resolved().map_err(|e| {
+                self.err(
+                    e.field,
+                    "names a \"$design/…\" file, but the case has no [design] table",
+                )
+            })?;
         }
         let t = &self.time;
         if !(t.dt.is_finite() && t.dt > 0.0) {
@@ -618,6 +661,7 @@ impl Case {
                     .map_err(|m| self.err(at("params"), m))?;
                 if p.kind == "replay"
                     && let Some(toml::Value::String(f)) = p.params.get("file")
+                    && !f.starts_with("$design/")
                     && !self.dir.join(f).is_file()
                 {
                     return Err(self.err(

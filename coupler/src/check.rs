@@ -18,6 +18,12 @@ use crate::CouplerError;
 use crate::case::Case;
 use crate::supervisor::ProcessLauncher;
 
+/// The scratch directory of this process's `valsalva check` (`what` = "check") or participant
+/// tool ("tool"): where a case's design is built and the participants' outputs would go.
+pub fn scratch_dir(what: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("valsalva-{what}-{}", std::process::id()))
+}
+
 /// What a participant declared: field name → length (`None`: any).
 pub type Declared = BTreeMap<String, Option<usize>>;
 
@@ -34,7 +40,7 @@ pub fn check_participants(
     launcher: &ProcessLauncher,
 ) -> Result<BTreeMap<String, Declared>, CouplerError> {
     let alpha = GenAlpha::from_rho_inf(case.time.rho_inf);
-    let scratch = std::env::temp_dir().join(format!("valsalva-check-{}", std::process::id()));
+    let scratch = scratch_dir("check");
     let mut out = BTreeMap::new();
     for (i, p) in case.participant.iter().enumerate() {
         if p.kind != "solver" || p.program.is_some() {
@@ -167,7 +173,7 @@ pub fn participant_tool(
     let program = launcher.program_for(case, i);
     let p = &case.participant[i];
     let alpha = GenAlpha::from_rho_inf(case.time.rho_inf);
-    let scratch = std::env::temp_dir().join(format!("valsalva-tool-{}", std::process::id()));
+    let scratch = scratch_dir("tool");
     let cfg = crate::run::configure(case, i, &scratch, alpha, case.time.n_steps());
     let spawn_err = |detail: String| CouplerError::Spawn {
         participant: p.name.clone(),

@@ -190,8 +190,8 @@ fn main() -> ExitCode {
         } => {
             // A design is built into a scratch directory (removed after) for the participants
             // to check their files against.
-            let scratch =
-                std::env::temp_dir().join(format!("valsalva-check-{}", std::process::id()));
+            let scratch = coupler::check::scratch_dir("check");
+            let _cleanup = RemoveOnDrop(scratch.clone());
             let r = Case::load(&case).and_then(|mut c| {
                 for s in &stubs {
                     c.apply_stub(s)?;
@@ -199,7 +199,6 @@ fn main() -> ExitCode {
                 c.build_design(&scratch.join("design"))?;
                 Ok(c)
             });
-            let _cleanup = RemoveOnDrop(scratch);
             let c = match r {
                 Ok(c) => c,
                 Err(e) => {
@@ -251,7 +250,13 @@ fn main() -> ExitCode {
             bin_dir,
         } => {
             let launcher = ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
+            let scratch = coupler::check::scratch_dir("tool");
+            let _cleanup = RemoveOnDrop(scratch.clone());
             let r = Case::load(&case)
+                .and_then(|mut c| {
+                    c.build_design(&scratch.join("design"))?;
+                    Ok(c)
+                })
                 .map_err(coupler::CouplerError::from)
                 .and_then(|c| {
                     let i = coupler::check::find_participant(&c, "artery", participant.as_deref())?;

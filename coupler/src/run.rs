@@ -804,6 +804,10 @@ pub fn run_case(
         steps_planned: case.time.n_steps(),
         ..Default::default()
     };
+    if let Err(e) = case.check_design_resolved() {
+        summary.status = e.to_string();
+        return Err((e.into(), summary));
+    }
     if let Err(e) = std::fs::create_dir_all(&opts.out_dir) {
         let err = CouplerError::Output {
             path: opts.out_dir.display().to_string(),

@@ -174,10 +174,21 @@ pub fn build(case: &DesignCase) -> Result<DesignOutput, GeometryError> {
 /// (`design.x1/x2/x3`) when a leaflet leaves the lumen or its sector between its commissures
 /// (where it would meet a neighbour).
 pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryError> {
-    let root = Root::new(case.root.clone())?;
+    // Every field named as the case spells it.
+    let root = Root::new(case.root.clone()).map_err(|e| match e {
+        GeometryError::Parameter { field, detail } => GeometryError::Parameter {
+            field: format!("design.root.{field}"),
+            detail,
+        },
+        e => e,
+    })?;
     let [around, along] = case.lumen_elements;
     let (lumen, fit) = match &case.image {
-        None => (root.lumen_surface(around, along)?, None),
+        None => (
+            root.lumen_surface(around, along)
+                .map_err(|e| rename(e, "lumen elements", "design.lumen_elements"))?,
+            None,
+        ),
         Some(img) => {
             let Some(file) = &img.file else {
                 return Err(GeometryError::param(
@@ -203,7 +214,8 @@ pub fn build_in(case: &DesignCase, dir: &Path) -> Result<DesignOutput, GeometryE
     let [nu, nv] = case.leaflet_elements;
     let mut leaflets = Vec::new();
     for k in 0..3 {
-        let (c, s) = leaflet_surface(&lumen, &keys, k, &case.design(), nu, nv)?;
+        let (c, s) = leaflet_surface(&lumen, &keys, k, &case.design(), nu, nv)
+            .map_err(|e| rename(e, "leaflet elements", "design.leaflet_elements"))?;
         match fit {
             None => check_leaflet(&root, &|t, z| root.radius(t, z), &s, k)?,
             Some(_) => check_leaflet(&root, &|t, z| surface_radius(&lumen, t, z), &s, k)?,
@@ -594,6 +606,10 @@ mod tests {
         assert!(ext.starts_with("design.leaflet_extension"), "{ext}");
         let wall = err("[design]\nwall_thickness = -1.0");
         assert!(wall.starts_with("design.wall_thickness"), "{wall}");
+        let root = err("[design.root]\nannulus_diameter = -2.6");
+        assert!(root.starts_with("design.root.annulus_diameter"), "{root}");
+        let leaf = err("[design]\nleaflet_elements = [1, 1]");
+        assert!(leaf.starts_with("design.leaflet_elements"), "{leaf}");
         let morph = err("[design.volume]\naround = 12\nmorph_around = 5");
         assert!(morph.starts_with("design.volume.morph_around"), "{morph}");
     }

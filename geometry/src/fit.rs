@@ -167,8 +167,9 @@ impl TriMesh {
         }
     }
 
-    /// Reads the polygons of VTK PolyData (legacy or XML, one or more pieces) in `units`,
-    /// splitting each polygon into a fan of triangles and welding coincident vertices.
+    /// Reads the polygons and triangle strips of VTK PolyData (legacy or XML, one or more
+    /// pieces) in `units`, splitting each polygon into a fan of triangles and each strip into
+    /// its triangles, and welding coincident vertices. Vertices and lines are ignored.
     ///
     /// # Errors
     /// [`GeometryError::Io`] for a file that cannot be read or is not PolyData with polygons.
@@ -199,22 +200,37 @@ impl TriMesh {
                 xyz.chunks_exact(3)
                     .map(|c| [c[0] * scale, c[1] * scale, c[2] * scale]),
             );
-            let Some(polys) = p.polys else { continue };
-            let (offsets, conn) = {
-                let (conn, offs) = polys.into_xml();
-                (offs, conn)
-            };
-            let mut start = 0usize;
-            for end in offsets {
-                let end = end as usize;
-                if end == 0 {
-                    continue; // a leading zero
+            // Each cell of a VertexNumbers as a slice of point indices.
+            let cells = |v: vtkio::model::VertexNumbers| -> Vec<Vec<u64>> {
+                let (conn, offsets) = v.into_xml();
+                let mut start = 0usize;
+                let mut out = Vec::new();
+                for end in offsets {
+                    let end = end as usize;
+                    if end == 0 {
+                        continue; // a leading zero
+                    }
+                    out.push(conn[start..end].to_vec());
+                    start = end;
                 }
-                let cell = &conn[start..end];
+                out
+            };
+            // Polygons as fans, triangle strips as alternating triangles (either may hold
+            // the surface; vmtk writes polygons, some filters strips).
+            for cell in p.polys.map(cells).unwrap_or_default() {
                 for k in 1..cell.len().saturating_sub(1) {
                     triangles.push([cell[0], cell[k], cell[k + 1]].map(|i| off + i as usize));
                 }
-                start = end;
+            }
+            for strip in p.strips.map(cells).unwrap_or_default() {
+                for k in 0..strip.len().saturating_sub(2) {
+                    let t = if k % 2 == 0 {
+                        [strip[k], strip[k + 1], strip[k + 2]]
+                    } else {
+                        [strip[k + 1], strip[k], strip[k + 2]]
+                    };
+                    triangles.push(t.map(|i| off + i as usize));
+                }
             }
         }
         if let Some(bad) = triangles.iter().flatten().find(|&&i| i >= vertices.len()) {
@@ -519,6 +535,12 @@ impl TriMesh {
         if loops.is_empty() {
             let removed = self.remove_caps(&self.frame(axis, None)?);
             repairs.push(format!("removed {removed} triangles of flat end caps"));
+        }
+        // Only vertices of the remaining triangles are the surface (caps' and degenerate
+        // triangles' vertices would pull the fit and bias the units check).
+        let dropped = self.compact();
+        if dropped > 0 {
+            repairs.push(format!("dropped {dropped} vertices no triangle uses"));
             loops = self.boundary_loops();
         }
         if loops.len() != 2 {
@@ -607,6 +629,31 @@ impl TriMesh {
             v = w.map(|x| x / l);
         }
         v
+    }
+
+    /// Drops the vertices no triangle uses (the others keep their order), renumbering the
+    /// triangles; returns how many.
+    fn compact(&mut self) -> usize {
+        let mut used = vec![false; self.vertices.len()];
+        self.triangles
+            .iter()
+            .flatten()
+            .for_each(|&i| used[i] = true);
+        let mut map = vec![usize::MAX; self.vertices.len()];
+        let mut vertices = Vec::with_capacity(self.vertices.len());
+        for (i, x) in self.vertices.iter().enumerate() {
+            if used[i] {
+                map[i] = vertices.len();
+                vertices.push(*x);
+            }
+        }
+        self.triangles
+            .iter_mut()
+            .flatten()
+            .for_each(|i| *i = map[*i]);
+        let dropped = self.vertices.len() - vertices.len();
+        self.vertices = vertices;
+        dropped
     }
 
     fn oriented(&self, k: usize, flip: bool) -> [usize; 3] {
@@ -804,6 +851,12 @@ pub fn fit(
     let local: Vec<[f64; 3]> = mesh.vertices.iter().map(|x| frame.local(x)).collect();
     // The height range both rims cover.
     let loops = mesh.boundary_loops();
+    if loops.len() != 2 {
+        return Err(bad(format!(
+            "{} boundary loops: fit a tube with its two open ends (see TriMesh::prepare)",
+            loops.len()
+        )));
+    }
     let zs: Vec<(f64, f64)> = loops
         .iter()
         .map(|l| {
@@ -901,6 +954,15 @@ pub fn fit(
         return Err(bad("the fit's normal equations are singular".into()));
     }
     // z = 0 at the annulus, `inlet_length` above the inlet rim.
+    if !(p.inlet_length.is_finite() && p.inlet_length >= 0.0 && p.inlet_length < len) {
+        return Err(GeometryError::param(
+            "image.inlet_length",
+            format!(
+                "{} cm: the annulus must lie between the rims, 0 … {len:.3} cm above the inlet rim",
+                p.inlet_length
+            ),
+        ));
+    }
     let shift = z_lo + p.inlet_length;
     points.iter_mut().for_each(|q| q[2] -= shift);
     let frame = Frame {
@@ -1134,11 +1196,18 @@ mod tests {
                     .push([hub, rim[k], rim[(k + 1) % rim.len()]]);
             }
         }
-        let (repairs, _) = capped.prepare(None).unwrap();
+        let (repairs, frame) = capped.prepare(None).unwrap();
         assert!(
             repairs.iter().any(|r| r.contains("end caps")),
             "{repairs:?}"
         );
+        assert!(
+            repairs.iter().any(|r| r.contains("dropped 2 vertices")),
+            "{repairs:?}"
+        );
         assert_eq!(capped.boundary_loops().len(), 2);
+        // The decapped surface fits as the open one: the hubs are gone.
+        let f = fit(&capped, &frame, [36, 30], &FitParams::default(), repairs).unwrap();
+        assert!(f.max < 5e-3, "max distance {} after decapping", f.max);
     }
 }

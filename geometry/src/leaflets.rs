@@ -98,7 +98,10 @@ pub fn leaflet_curves(
 ) -> Result<LeafletCurves, GeometryError> {
     for (name, v) in [("x1", d.x1), ("x2", d.x2), ("x3", d.x3)] {
         if !v.is_finite() {
-            return Err(GeometryError::param(name, format!("{v} is not finite")));
+            return Err(GeometryError::param(
+                &format!("design.{name}"),
+                format!("{v} cm is not finite"),
+            ));
         }
     }
     let tops = &keys.commissure_tops;
@@ -279,8 +282,9 @@ fn arc_length(c: &NurbsCurve<3>) -> f64 {
 /// ```
 /// all at (s̄, t̄), with N the lumen's outward unit normal at the edge (interpolated along it in
 /// the leaflet's own spline space) and δ the parametric width of the extension element (`depth`
-/// over the edge's mean parametric speed). The far rims sit at S + d N: `depth` deep in the wall
-/// along its normal. F is C¹ across the edges and, on knot vectors extended by one element at
+/// over the edge's mean parametric speed); in the two corners a biquadratic term
+/// (Δs/δ)²(Δt/δ_b)² C removes what the two bendings add beyond S + d N there. The far rims sit
+/// at S + d N: `depth` deep in the wall along its normal, corners included. F is C¹ across the edges and, on knot vectors extended by one element at
 /// each attached side with double knots at 0 and 1, lies in the spline space; its interpolant
 /// at the Greville points is F itself, so the extended surface equals the leaflet on [0, 1]².
 ///
@@ -293,6 +297,12 @@ pub fn extended_leaflet(
     depth: f64,
 ) -> Result<NurbsSurface<3>, GeometryError> {
     use std::f64::consts::PI;
+    if s.knot_vectors().0.degree() < 2 || s.knot_vectors().1.degree() < 2 {
+        return Err(GeometryError::param(
+            "design.leaflet_extension",
+            "a C¹ extension needs a leaflet of degree ≥ 2 both ways".into(),
+        ));
+    }
     if !(depth.is_finite() && depth > 0.0) {
         return Err(GeometryError::param(
             "design.leaflet_extension",
@@ -373,7 +383,7 @@ pub fn extended_leaflet(
         std::cell::RefCell::new(a_left.workspace(2)),
         std::cell::RefCell::new(b_bottom.workspace(2)),
     );
-    let ext = NurbsSurface::interpolate(kue, kve, |u, v| {
+    let raw = |u: f64, v: f64| -> V3 {
         let (ub, vb) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
         let (du, dv) = (u - ub, v - vb);
         let d = deriv(ub, vb);
@@ -391,6 +401,30 @@ pub fn extended_leaflet(
             let g = b_bottom.derivatives_with(ub, 0.0, &mut eb.borrow_mut());
             for (c, fc) in f.iter_mut().enumerate() {
                 *fc += dv * dv * (g.x[c] + du * g.d1[0][c]);
+            }
+        }
+        f
+    };
+    // In a corner both bendings add: the biquadratic (Δs/δ)²(Δt/δ_b)² term, flat to first
+    // order along both edges, takes the surplus off so that the far corner too lands at S + d N.
+    let surplus = |u: f64, du: f64| -> V3 {
+        let x = deriv(u, 0.0).x;
+        let n = normal(&x);
+        let f = raw(u + du, -db);
+        std::array::from_fn(|c| f[c] - (x[c] + depth * n[c]))
+    };
+    let (sl, sr) = (surplus(0.0, -dl), surplus(1.0, dr));
+    let ext = NurbsSurface::interpolate(kue, kve, |u, v| {
+        let mut f = raw(u, v);
+        if v < 0.0 && !(0.0..=1.0).contains(&u) {
+            let (s, w) = if u < 0.0 {
+                (&sl, u / dl)
+            } else {
+                (&sr, (u - 1.0) / dr)
+            };
+            let k = (w * w) * (v / db).powi(2);
+            for (c, fc) in f.iter_mut().enumerate() {
+                *fc -= k * s[c];
             }
         }
         f
@@ -447,15 +481,15 @@ mod tests {
                 "C¹ at s = 0, t = {v}"
             );
         }
-        // The far rims: s at the first knot, s at the last, t at the first.
+        // The far rims, corners included: s at the first knot, s at the last, t at the first.
         let (ku, kv) = x.knot_vectors();
         let ((u0, u1), (v0, _)) = (ku.domain(), kv.domain());
         let mut rims = Vec::new();
         for k in 0..=40 {
             let t = k as f64 / 40.0;
-            rims.push(x.point_with(u0, t, &mut ex));
-            rims.push(x.point_with(u1, t, &mut ex));
-            rims.push(x.point_with(t, v0, &mut ex));
+            rims.push(x.point_with(u0, v0 + (1.0 - v0) * t, &mut ex));
+            rims.push(x.point_with(u1, v0 + (1.0 - v0) * t, &mut ex));
+            rims.push(x.point_with(u0 + (u1 - u0) * t, v0, &mut ex));
         }
         let depths: Vec<f64> = rims
             .iter()

@@ -20,6 +20,9 @@ use crate::GeometryError;
 use crate::leaflets::LeafletCurves;
 use crate::root::KeyPoints;
 
+/// The views a line is drawn in: (top, unrolled).
+type InViews = (bool, bool);
+
 /// Width and height of the picture (pixels).
 pub const SIZE: (u32, u32) = (1600, 800);
 
@@ -127,14 +130,15 @@ pub fn write_png(
     let sample = |f: &mut dyn FnMut(f64) -> [f64; 3], n: usize| -> Vec<[f64; 3]> {
         (0..=n).map(|k| f(k as f64 / n as f64)).collect()
     };
-    let mut lines: Vec<(Vec<[f64; 3]>, ShapeStyle, bool)> = Vec::new();
+    // Each line with the views it is drawn in: (top, unrolled).
+    let mut lines: Vec<(Vec<[f64; 3]>, ShapeStyle, InViews)> = Vec::new();
     // Lumen: rim circles (top view) at the element lines of v; the unrolled view's annulus,
     // commissure-bottom and junction heights come from the key points' rows below.
     let (_, kv) = lumen.knot_vectors();
     let rows: Vec<f64> = kv.elements().map(|(_, lo, _)| lo).chain([1.0]).collect();
     for vr in rows {
         let pts = sample(&mut |t| lumen.point_with(t, vr, &mut e), 144);
-        lines.push((pts, grey.stroke_width(1), true));
+        lines.push((pts, grey.stroke_width(1), (true, false)));
     }
     for z in [
         0.0,
@@ -143,7 +147,7 @@ pub fn write_png(
     ] {
         let vv = (z - v.z.0) / (v.z.1 - v.z.0);
         let pts = sample(&mut |t| lumen.point_with(t, vv, &mut e), 288);
-        lines.push((pts, grey.stroke_width(2), false));
+        lines.push((pts, grey.stroke_width(2), (false, true)));
     }
     for (k, (c, s)) in leaflets.iter().enumerate() {
         let col = LEAFLET_COLOURS[k % 3];
@@ -155,27 +159,30 @@ pub fn write_png(
             let vv = v0 + (v1 - v0) * i as f64 / 8.0;
             let a = sample(&mut |t| s.point_with(uu, v0 + (v1 - v0) * t, &mut es), 60);
             let b = sample(&mut |t| s.point_with(u0 + (u1 - u0) * t, vv, &mut es), 60);
-            lines.push((a, col.mix(0.5).stroke_width(1), true));
-            lines.push((b, col.mix(0.5).stroke_width(1), true));
+            lines.push((a, col.mix(0.5).stroke_width(1), (true, true)));
+            lines.push((b, col.mix(0.5).stroke_width(1), (true, true)));
         }
         lines.push((
             sample(&mut |t| c.free_edge.point(t), 100),
             col.stroke_width(4),
-            true,
+            (true, true),
         ));
         lines.push((
             sample(&mut |t| c.belly.point(t), 100),
             col.stroke_width(2),
-            true,
+            (true, true),
         ));
     }
-    for (pts, style, in_top) in &lines {
+    for (pts, style, (in_top, in_side)) in &lines {
         if *in_top {
             root.draw(&PathElement::new(
                 pts.iter().map(|x| v.top(x)).collect::<Vec<_>>(),
                 *style,
             ))
             .map_err(|e| draw_err(path, e))?;
+        }
+        if !*in_side {
+            continue;
         }
         // The unrolled view, split where θ wraps.
         let mut run: Vec<(i32, i32)> = Vec::new();

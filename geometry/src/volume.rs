@@ -109,7 +109,9 @@ pub struct VolumeStats {
     /// (lumen − enclosed) / enclosed.
     pub volume_error: f64,
     /// Largest distance between a control point of the lumen's outer surface and its
-    /// partner on the wall's inner surface (cm).
+    /// partner on the wall's inner surface (cm). Zero by construction (both are cut from
+    /// one morphed O-grid with the same knots); measured so that a change which breaks the
+    /// sharing shows.
     pub interface_gap: f64,
     /// Wall-clock seconds of the whole construction.
     pub seconds: f64,
@@ -230,7 +232,7 @@ pub fn enclosed_volume(lumen: &NurbsSurface<3>) -> f64 {
     vol
 }
 
-/// `n` knots' worth of interior positions in (0, 1) whose spacing follows the density `rho`
+/// The `n − 1` interior knots in (0, 1) of `n` elements whose sizes follow 1/`rho`
 /// (equidistribution of ∫ρ, sampled on 4096 intervals).
 fn equidistributed(n: usize, rho: impl Fn(f64) -> f64) -> Vec<f64> {
     let m = 4096;
@@ -280,6 +282,15 @@ pub fn build(
 ) -> Result<Volumes, GeometryError> {
     let start = std::time::Instant::now();
     p.check()?;
+    if !(sinus.0.is_finite() && sinus.1.is_finite() && sinus.1 > sinus.0) {
+        return Err(GeometryError::param(
+            "root.sinus_height",
+            format!(
+                "the sinus band must run upwards, got z = {} .. {} cm",
+                sinus.0, sinus.1
+            ),
+        ));
+    }
     if !(thickness.is_finite() && thickness > 0.0) {
         return Err(GeometryError::param(
             "wall.thickness",
@@ -393,25 +404,7 @@ pub fn build(
         }
     }
     let morphed = coarse.deformed(&moved);
-    match quality(&morphed, &[0, 1, 2, 3, 4, 5, 6, 7, 8]) {
-        Err(e @ iga::IgaError::Jacobian { patch, .. }) if patch >= 5 => {
-            return Err(GeometryError::param(
-                "wall.thickness",
-                format!(
-                    "{thickness} cm: the morphing onto the root inverts a wall element ({e}): the wall's outer surface folds where the lumen is concave; a thinner wall is needed"
-                ),
-            ));
-        }
-        Err(e) => {
-            return Err(bad(
-                "morph_around",
-                format!(
-                    "the morphing onto the root inverts an element ({e}): refine the coarse mesh (morph_around, morph_axial) or shrink the core"
-                ),
-            ));
-        }
-        Ok(_) => {}
-    }
+    classified_quality(&morphed, thickness)?;
     // 3. Refinement by knot insertion.
     let (ka, kz) = (p.around / ma, p.axial / p.morph_axial);
     let q = p.boundary_layer.powf(-1.0 / (p.radial.max(2) - 1) as f64);
@@ -440,7 +433,7 @@ pub fn build(
         patches.push(v);
     }
     let mesh = with_patches(&morphed, patches)?;
-    let stats = statistics(&mesh, lumen, start)?;
+    let stats = statistics(&mesh, lumen, thickness, start)?;
     Ok(Volumes { mesh, stats })
 }
 
@@ -495,9 +488,37 @@ fn quality(mp: &Multipatch, patches: &[usize]) -> Result<(f64, f64), iga::IgaErr
         )
 }
 
+/// [`quality`] of the lumen (patches 0–4) and then of the wall (5–8), an inverted element
+/// turned into the parameter at fault: `volume.morph_around` in the lumen (the coarse mesh
+/// is too coarse for the root, or the core too large), `wall.thickness` in the wall (the
+/// outer surface folds where the lumen is concave). The lumen goes first, so that the
+/// error names the same cause however the threads interleave.
+///
+/// Returns (min scaled Jacobian of the lumen, lumen volume, min scaled Jacobian of the wall).
+fn classified_quality(mp: &Multipatch, thickness: f64) -> Result<(f64, f64, f64), GeometryError> {
+    let (sj_lumen, volume) = quality(mp, &[0, 1, 2, 3, 4]).map_err(|e| {
+        bad(
+            "morph_around",
+            format!(
+                "the morphing onto the root inverts a lumen element ({e}): refine the coarse mesh (morph_around, morph_axial) or shrink the core"
+            ),
+        )
+    })?;
+    let (sj_wall, _) = quality(mp, &[5, 6, 7, 8]).map_err(|e| {
+        GeometryError::param(
+            "wall.thickness",
+            format!(
+                "{thickness} cm: the morphing onto the root inverts a wall element ({e}): the wall's outer surface folds where the lumen is concave; a thinner wall is needed"
+            ),
+        )
+    })?;
+    Ok((sj_lumen, volume, sj_wall))
+}
+
 fn statistics(
     mesh: &Multipatch,
     lumen: &NurbsSurface<3>,
+    thickness: f64,
     start: std::time::Instant,
 ) -> Result<VolumeStats, GeometryError> {
     let count = |range: std::ops::Range<usize>| -> usize {
@@ -511,8 +532,7 @@ fn statistics(
             })
             .sum()
     };
-    let (sj_lumen, lumen_volume) = quality(mesh, &[0, 1, 2, 3, 4])?;
-    let (sj_wall, _) = quality(mesh, &[5, 6, 7, 8])?;
+    let (sj_lumen, lumen_volume, sj_wall) = classified_quality(mesh, thickness)?;
     let enclosed = enclosed_volume(lumen);
     // The lumen's outer face (ring u1) against the wall's inner face (wall u0), point by point.
     let mut gap = 0.0f64;
@@ -634,8 +654,8 @@ mod tests {
         }
     }
 
-    /// Largest |r − r_root(θ, z)| over samples of the volume's boundary `name` (offset by
-    /// `offset` along the radius for the outer surface, where the offset is nearly radial).
+    /// Largest |r − r_root(θ, z)| over samples of the volume's boundary `name` (the lumen
+    /// boundaries only: the root's radius is that of the lumen surface).
     fn boundary_error(root: &Root, mp: &Multipatch, name: &str) -> f64 {
         let (faces, _) = mp.boundary_surfaces(name).unwrap();
         let mut worst = 0.0f64;
