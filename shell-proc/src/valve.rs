@@ -15,6 +15,11 @@
 //! the metric degenerates and the Kirchhoff–Love strain through the thickness is meaningless).
 //! The attachment (v0) and the commissure edges (u0, u1) are clamped; the aortic pressure acts
 //! on the side that faces +z.
+//!
+//! [`design_leaflets`] gives the leaflets of a valve design instead (the geometry pipeline,
+//! paper §2.1.3: the Gordon surfaces through the attachment, commissure lines, belly curve and
+//! free edge, on the default root), with the same parametrization and edge names, so the same
+//! [`clamped_leaflets`] constraints hold them to the (rigid) root.
 
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -23,6 +28,7 @@ use iga::knots::KnotVector;
 use iga::multipatch::Face;
 use iga::surface::NurbsSurface;
 
+use crate::ShellError;
 use crate::kinematics::V3;
 use crate::shell::{Constraint, Patch};
 
@@ -90,31 +96,68 @@ impl ValveGeometry {
                 let n = pts.len();
                 let surface =
                     NurbsSurface::new(ku.clone(), kv.clone(), pts, vec![1.0; n]).expect("valid");
-                let mut edges = BTreeMap::new();
-                edges.insert("attached".into(), vec![Face::new(1, false)]);
-                edges.insert(
-                    "commissures".into(),
-                    vec![Face::new(0, false), Face::new(0, true)],
-                );
-                edges.insert("free".into(), vec![Face::new(1, true)]);
-                Patch {
-                    name: format!("leaflet-{}", k + 1),
-                    surface,
-                    edges,
-                }
+                leaflet_patch(format!("leaflet-{}", k + 1), surface)
             })
             .collect()
     }
 
-    /// Clamped attachment and commissure edges of every leaflet.
+    /// Clamped attachment and commissure edges of every leaflet ([`clamped_leaflets`]).
     pub fn constraints(&self) -> Vec<Constraint> {
-        (1..=3)
-            .flat_map(|k| {
-                ["attached", "commissures"].map(|e| Constraint::Clamped {
-                    patch: format!("leaflet-{k}"),
-                    edge: e.into(),
-                })
-            })
-            .collect()
+        clamped_leaflets()
     }
+}
+
+/// Clamped attachment and commissure edges of the three leaflets `leaflet-1..3`.
+pub fn clamped_leaflets() -> Vec<Constraint> {
+    (1..=3)
+        .flat_map(|k| {
+            ["attached", "commissures"].map(|e| Constraint::Clamped {
+                patch: format!("leaflet-{k}"),
+                edge: e.into(),
+            })
+        })
+        .collect()
+}
+
+/// The leaflet `name` on `surface` (s across, t from the attachment to the free edge), with
+/// the edges `attached` (v0), `commissures` (u0, u1) and `free` (v1).
+fn leaflet_patch(name: String, surface: NurbsSurface<3>) -> Patch {
+    let mut edges = BTreeMap::new();
+    edges.insert("attached".into(), vec![Face::new(1, false)]);
+    edges.insert(
+        "commissures".into(),
+        vec![Face::new(0, false), Face::new(0, true)],
+    );
+    edges.insert("free".into(), vec![Face::new(1, true)]);
+    Patch {
+        name,
+        surface,
+        edges,
+    }
+}
+
+/// The three cubic leaflets (`nu` × `nv` elements, across × attachment-to-free-edge) of the
+/// valve design `design` (its `leaflet_elements` are replaced; no volumes are built), named
+/// `leaflet-1..3` with the edges of [`ValveGeometry::leaflets`].
+///
+/// # Errors
+/// [`ShellError::Parameter`] (`design`) with the geometry pipeline's refusal.
+pub fn design_leaflets(
+    design: &geometry::design::DesignCase,
+    nu: usize,
+    nv: usize,
+) -> Result<Vec<Patch>, ShellError> {
+    let case = geometry::design::DesignCase {
+        leaflet_elements: [nu, nv],
+        volumes: false,
+        ..design.clone()
+    };
+    let built =
+        geometry::design::build(&case).map_err(|e| ShellError::param("design", e.to_string()))?;
+    Ok(built
+        .leaflets
+        .into_iter()
+        .enumerate()
+        .map(|(k, (_, s))| leaflet_patch(format!("leaflet-{}", k + 1), s))
+        .collect())
 }

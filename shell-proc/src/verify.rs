@@ -12,7 +12,8 @@
 //! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere, displacement control through the limit point): p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3, and p_max |
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
-//! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts, and CA converges over three uniform refinements (successive differences shrink). The leaflets' CAs are reported: the closed state may break the three-fold symmetry (which free edge lies over which), so they are not required to agree |
+//! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts; CA over three uniform refinements is reported (these leaflets close along lines, so CA is the r_c band around them and is not required to converge). The leaflets' CAs are reported: the closed state may break the three-fold symmetry (which free edge lies over which), so they are not required to agree |
+//! | `design-valve-closure` | the leaflets of the paper's design x* on the default root (the geometry pipeline, [`crate::valve::design_leaflets`]) clamped along their attachment and commissure lines close under 80 mmHg the same way: every leaflet coapts, and CA converges over 6×8, 12×16, 24×32 elements per leaflet (the second change less than 0.75 of the first) |
 //! | `cantilever-moment` | cantilever under the end moment 2πEI/L rolls into a closed circle: the tip returns to the root within 1 % of L; at M/2 the tip sits where the arc of radius 2EI/M puts it |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
@@ -44,6 +45,13 @@ pub const CHECKS: &[&str] = &[
     "pinched-cylinder",
     "hemisphere",
     "cantilever-shear",
+    "cantilever-moment",
+    "sphere-inflation",
+    "fung-tube",
+    "plate-vibration",
+    "contact-plates",
+    "valve-closure",
+    "design-valve-closure",
 ];
 
 /// Runs the check `name`.
@@ -61,7 +69,26 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         "sphere-inflation" => sphere_inflation(quick),
         "fung-tube" => fung_tube(quick),
         "contact-plates" => contact_plates(quick),
-        "valve-closure" => valve_closure_check(quick),
+        // The analytic leaflets close along lines: their CA is the r_c band around them and
+        // is reported, not required to converge (README).
+        "valve-closure" => valve_closure_check("valve-closure", quick, false, &|nu, nv| {
+            valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT)
+        }),
+        "design-valve-closure" => {
+            valve_closure_check("design-valve-closure", quick, true, &|nu, nv| {
+                design_valve_closure(
+                    &Default::default(),
+                    nu,
+                    nv,
+                    80.0,
+                    0.01,
+                    0.03,
+                    2e-4,
+                    2e4,
+                    DESIGN_VALVE_CONTACT,
+                )
+            })
+        }
         _ => Err(ShellError::param(
             "check",
             format!("unknown check `{name}` (known: {})", CHECKS.join(", ")),
@@ -757,14 +784,50 @@ pub fn valve_closure(
     damping: f64,
     contact: ContactParams,
 ) -> Result<Closure, ShellError> {
-    let t0 = std::time::Instant::now();
     let g = crate::valve::ValveGeometry::default();
+    closure_of(g.leaflets(nu, nv), mmhg, ramp, t_end, dt, damping, contact)
+}
+
+/// [`valve_closure`] of the leaflets of a valve design ([`crate::valve::design_leaflets`],
+/// `nu` × `nv` cubic elements each), clamped to the rigid root along their attachment and
+/// commissure lines.
+///
+/// # Errors
+/// The design's refusal; solver failures.
+#[allow(clippy::too_many_arguments)]
+pub fn design_valve_closure(
+    design: &geometry::design::DesignCase,
+    nu: usize,
+    nv: usize,
+    mmhg: f64,
+    ramp: f64,
+    t_end: f64,
+    dt: f64,
+    damping: f64,
+    contact: ContactParams,
+) -> Result<Closure, ShellError> {
+    let leaflets = crate::valve::design_leaflets(design, nu, nv)?;
+    closure_of(leaflets, mmhg, ramp, t_end, dt, damping, contact)
+}
+
+/// The damped quasi-static closure of three leaflets `leaflet-1..3` with clamped attachment
+/// and commissure edges.
+fn closure_of(
+    leaflets: Vec<crate::shell::Patch>,
+    mmhg: f64,
+    ramp: f64,
+    t_end: f64,
+    dt: f64,
+    damping: f64,
+    contact: ContactParams,
+) -> Result<Closure, ShellError> {
+    let t0 = std::time::Instant::now();
     let mut shell = Shell::new(
-        g.leaflets(nu, nv),
+        leaflets,
         Section::new(Material::fung(2.0e6, 2.0e5, 100.0)?, 0.0386, 3),
         1.0,
         damping,
-        &g.constraints(),
+        &crate::valve::clamped_leaflets(),
     )?;
     shell.set_contact(Some(contact))?;
     // The aortic side is the one facing +z at the belly: push away from it.
@@ -879,7 +942,24 @@ pub const VALVE_CONTACT: ContactParams = ContactParams {
     exclude: 0.1,
 };
 
-fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
+/// The contact of the design valve: as [`VALVE_CONTACT`], but only pairs closer than r_c in the
+/// reference are excluded (the commissure lines, shared by neighbouring leaflets): the free
+/// edges of a design start 0.05–0.1 cm apart near the centre, where they must coapt.
+pub const DESIGN_VALVE_CONTACT: ContactParams = ContactParams {
+    radius: 0.05,
+    stiffness: 1e11,
+    exclude: 0.05,
+};
+
+/// The closure of `close(nu, nv)` on one mesh (quick) or three: every leaflet coapts, and,
+/// with `converge`, CA converges (the second refinement changes it by less than 0.75 of the
+/// first); without, the three CAs are reported only.
+fn valve_closure_check(
+    name: &str,
+    quick: bool,
+    converge: bool,
+    close: &dyn Fn(usize, usize) -> Result<Closure, ShellError>,
+) -> Result<Vec<Check>, ShellError> {
     let meshes: &[(usize, usize)] = if quick {
         &[(6, 8)]
     } else {
@@ -888,7 +968,7 @@ fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
     let mut rows = Vec::new();
     let mut cas = Vec::new();
     for &(nu, nv) in meshes {
-        let c = valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT)?;
+        let c = close(nu, nv)?;
         let mean = c.ca / 3.0;
         let spread = c
             .ca_leaflets
@@ -898,7 +978,7 @@ fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
             / mean;
         let min = c.ca_leaflets.iter().fold(f64::INFINITY, |m, a| m.min(*a));
         rows.push(Check::new(
-            "valve-closure",
+            name,
             format!(
                 "{nu}×{nv}: every leaflet coapts: CA = {:.4} cm² (leaflets {:.4}, {:.4}, {:.4}, spread {:.1} %; {} steps, {:.2} Newton/step, {:.1} s)",
                 c.ca,
@@ -916,10 +996,10 @@ fn valve_closure_check(quick: bool) -> Result<Vec<Check>, ShellError> {
         ));
         cas.push(c.ca);
     }
-    if cas.len() == 3 {
+    if cas.len() == 3 && converge {
         let ratio = (cas[2] - cas[1]).abs() / (cas[1] - cas[0]).abs();
         rows.push(Check::new(
-            "valve-closure",
+            name,
             format!(
                 "CA convergence {:.4} → {:.4} → {:.4} cm²: |ΔCA| ratio of the two refinements",
                 cas[0], cas[1], cas[2]

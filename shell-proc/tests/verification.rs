@@ -69,6 +69,14 @@ fn valve_closure() {
     assert_check("valve-closure");
 }
 
+/// The leaflets of the paper's design x* (geometry pipeline) clamped to the rigid root close
+/// under 80 mmHg: each coapts (6×8 per leaflet; the three-mesh convergence of CA is the full
+/// `shell-proc verify design-valve-closure`).
+#[test]
+fn design_valve_closure() {
+    assert_check("design-valve-closure");
+}
+
 /// Cantilever under the end moment 2πEI/L rolls into a closed circle (tip back at the root
 /// within 1 % of L).
 #[test]
