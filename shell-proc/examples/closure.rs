@@ -42,9 +42,11 @@ fn main() {
     };
     match run {
         Ok(c) => println!(
-            "CA {:.4} cm² (leaflets {:?}), max |u| {:.4} cm, {} steps, {:.2} Newton/step, {} retried, {:.1} s, kinetic ratio {:.1e}",
+            "CA {:.4} cm² (leaflets {:?}), against the surfaces {:.4} cm² ({:?}), max |u| {:.4} cm, {} steps, {:.2} Newton/step, {} retried, {:.1} s, kinetic ratio {:.1e}",
             c.ca,
             c.ca_leaflets,
+            c.ca_surface,
+            c.ca_surface_leaflets,
             c.max_displacement,
             c.steps,
             c.newton_per_step,

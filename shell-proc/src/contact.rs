@@ -80,6 +80,74 @@ pub fn find_pairs(x: &[V3], patch: &[usize], x_ref: &[V3], p: &ContactParams) ->
     pairs
 }
 
+/// Which points lie within r_c of another patch's *surface*: point A is in contact when some
+/// point B of another patch (not excluded in the reference) has A's projection onto B's
+/// tangent plane within B's cell (tangential offset below `cell[B]`, the cell's reach: the
+/// half-diagonal √(w_B/2) of a square of B's area weight w_B) and the normal distance |(x_A − x_B)·n_B| below r_c. Among the candidates the B
+/// with the smallest tangential offset decides (the cell A projects into).
+///
+/// The pair test of [`find_pairs`] asks for a quadrature point of the other surface within
+/// r_c, so it undercounts where the other surface's points are spaced more widely than the
+/// window √(r_c² − g²) left at gap g; this test measures the distance to the surface
+/// (to first order in the cell size), and converges with the surface.
+pub fn near_surface(
+    x: &[V3],
+    normal: &[V3],
+    cell: &[f64],
+    patch: &[usize],
+    x_ref: &[V3],
+    p: &ContactParams,
+) -> Vec<bool> {
+    let smax = cell.iter().fold(0.0f64, |m, c| m.max(*c));
+    let h = p.radius + smax;
+    let key = |y: &V3| {
+        [
+            (y[0] / h).floor() as i64,
+            (y[1] / h).floor() as i64,
+            (y[2] / h).floor() as i64,
+        ]
+    };
+    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    for (i, y) in x.iter().enumerate() {
+        grid.entry(key(y)).or_default().push(i);
+    }
+    let mut on = vec![false; x.len()];
+    for (a, y) in x.iter().enumerate() {
+        let c = key(y);
+        // (tangential offset, normal distance, cell) of the best candidate.
+        let mut best: Option<(f64, f64, f64)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &b in list {
+                        if patch[b] == patch[a] || dist(&x_ref[a], &x_ref[b]) < p.exclude {
+                            continue;
+                        }
+                        let r: V3 = std::array::from_fn(|k| y[k] - x[b][k]);
+                        let d2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+                        if d2 >= h * h {
+                            continue;
+                        }
+                        let dn =
+                            (r[0] * normal[b][0] + r[1] * normal[b][1] + r[2] * normal[b][2]).abs();
+                        let dt = (d2 - dn * dn).max(0.0).sqrt();
+                        if best.is_none_or(|(t, _, _)| dt < t) {
+                            best = Some((dt, dn, cell[b]));
+                        }
+                    }
+                }
+            }
+        }
+        if let Some((dt, dn, s)) = best {
+            on[a] = dt < s && dn < p.radius;
+        }
+    }
+    on
+}
+
 fn dist(a: &V3, b: &V3) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -101,4 +169,70 @@ pub fn pair_response(xa: &V3, xb: &V3, ww: f64, p: &ContactParams) -> (f64, V3, 
         })
     });
     (psi, f, h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cell-centred points of an `n` × `m` grid over [x0, x0 + a] × [0, 1] at height z, with
+    /// their normals (+z), reaches and patch.
+    fn plate(x0: f64, a: f64, n: usize, m: usize, z: f64) -> Vec<(V3, f64)> {
+        let (hx, hy) = (a / n as f64, 1.0 / m as f64);
+        let mut out = Vec::new();
+        for j in 0..m {
+            for i in 0..n {
+                let x = [x0 + hx * (i as f64 + 0.5), hy * (j as f64 + 0.5), z];
+                out.push((x, (hx * hx + hy * hy).sqrt() / 2.0));
+            }
+        }
+        out
+    }
+
+    /// Plate A over [0, 1]² (40 × 40 points) under plate B over [0.5, 1.5] × [0, 1] at a gap
+    /// of 0.04 (r_c 0.05), B's points n × n: the area of A within r_c of B's surface is the
+    /// overlap 0.5, to within the reach of B's cells, whatever B's spacing; the pair test
+    /// (a point of B within r_c) misses most of it once B's spacing exceeds the window
+    /// √(r_c² − g²) = 0.03.
+    #[test]
+    fn near_surface_measures_the_overlap_of_offset_plates() {
+        let p = ContactParams {
+            radius: 0.05,
+            stiffness: 1.0,
+            exclude: 0.0,
+        };
+        let a = plate(0.0, 1.0, 40, 40, 0.0);
+        let wa = 1.0 / 1600.0;
+        let mut errors = Vec::new();
+        for n in [10, 20, 40] {
+            let b = plate(0.5, 1.0, n, n, 0.04);
+            let pts: Vec<(V3, f64, usize)> = a
+                .iter()
+                .map(|&(x, c)| (x, c, 0))
+                .chain(b.iter().map(|&(x, c)| (x, c, 1)))
+                .collect();
+            let x: Vec<V3> = pts.iter().map(|q| q.0).collect();
+            let cell: Vec<f64> = pts.iter().map(|q| q.1).collect();
+            let patch: Vec<usize> = pts.iter().map(|q| q.2).collect();
+            let normals = vec![[0.0, 0.0, 1.0]; x.len()];
+            let on = near_surface(&x, &normals, &cell, &patch, &x, &p);
+            let area = on[..a.len()].iter().filter(|&&c| c).count() as f64 * wa;
+            let pairs = find_pairs(&x, &patch, &x, &p);
+            let mut paired = vec![false; a.len()];
+            pairs.iter().for_each(|q| paired[q.a] = true);
+            let pair_area = paired.iter().filter(|&&c| c).count() as f64 * wa;
+            let reach = (2.0f64).sqrt() / (2.0 * n as f64);
+            eprintln!(
+                "B {n}×{n}: near-surface area {area:.4}, pair area {pair_area:.4} (overlap 0.5)"
+            );
+            // Never less than the overlap, at most the reach of B's cells (and A's spacing) more.
+            assert!(area >= 0.5 - 1e-12, "{area}");
+            assert!(area <= 0.5 + reach + 1.0 / 40.0, "{area}");
+            if n == 10 {
+                assert!(pair_area < 0.3, "{pair_area}");
+            }
+            errors.push(area - 0.5);
+        }
+        assert!(errors[2] <= errors[0], "{errors:?}");
+    }
 }

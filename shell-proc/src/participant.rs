@@ -60,7 +60,9 @@
 //! points, 3 each, zero if not read) and the output `attachment_force` (the penalty force on
 //! the wall there); the points' reference positions go to `<participant>-attachment-points.json`
 //! in the output directory, in the order of those fields (the artery's `attachment`). Quantities per
-//! step: `ca` (coaptation area, cm², all patches), `ca_<patch>`, `<monitor>_u{x,y,z}`,
+//! step: `ca` (coaptation area, cm², all patches: the area within r_c of another leaflet's
+//! midsurface, [`crate::shell::Shell::coaptation_area`]), `ca_<patch>`, `ca_pairs` (the paper's
+//! count: the quadrature points in an active contact pair), `<monitor>_u{x,y,z}`,
 //! `newton_iterations`. Results: `shell.h5`/`shell.xdmf` on the tessellated midsurfaces:
 //! displacement, velocity, von Mises of the midsurface Cauchy stress and the contact status
 //! (quadrature-point values lumped onto the control points, then sampled).
@@ -838,11 +840,18 @@ impl Subsolver for ShellParticipant {
             self.write_results(step.t_end())?;
         }
         let shell = self.shell.as_mut().expect("initialized");
-        let ca = shell.contact_area();
+        // CA against the surfaces (converges with the mesh), and the paper's count of the
+        // quadrature points in an active pair.
+        let ca = shell.coaptation_area(&self.state.u);
+        let ca_pairs: f64 = shell.contact_area().iter().sum();
         let mut q = vec![
             Quantity {
                 name: "ca".into(),
                 value: ca.iter().sum(),
+            },
+            Quantity {
+                name: "ca_pairs".into(),
+                value: ca_pairs,
             },
             Quantity {
                 name: "newton_iterations".into(),

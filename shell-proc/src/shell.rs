@@ -825,6 +825,35 @@ impl Shell {
         area
     }
 
+    /// Coaptation area per patch measured against the surfaces (cm², reference area): the
+    /// area weights of the quadrature points within r_c of another patch's midsurface at `u`
+    /// ([`crate::contact::near_surface`]; a point's cell reaches √(current area weight)/√2 from
+    /// it, the half-diagonal of a square of its area, so no point inside a surface is missed
+    /// and at most that band leaks past its edges: an O(h) error). The same
+    /// quantity as [`contact_area`](Self::contact_area) in the limit, but without its
+    /// dependence on how densely the *other* surface is sampled. Zeros without contact.
+    pub fn coaptation_area(&self, u: &[f64]) -> Vec<f64> {
+        let mut area = vec![0.0; self.patches.len()];
+        let Some(cp) = self.contact else {
+            return area;
+        };
+        let x = self.quadrature_positions(u);
+        let (normals, w) = self.quadrature_normals(u);
+        let cell: Vec<f64> = w
+            .iter()
+            .map(|w| w.sqrt() * std::f64::consts::FRAC_1_SQRT_2)
+            .collect();
+        let on =
+            crate::contact::near_surface(&x, &normals, &cell, &self.qp_patch, &self.qp_ref, &cp);
+        for (q, &c) in on.iter().enumerate() {
+            if c {
+                let qp = &self.qps[q];
+                area[self.elements[self.qp_elem[q]].patch] += qp.w * qp.reference.area;
+            }
+        }
+        area
+    }
+
     /// Von Mises of the midsurface Cauchy stress at each quadrature point, dyn/cm²: with the
     /// midsurface S^αβ (ξ₃ = 0), σ = S^αβ a_α ⊗ a_β / J in the tangent plane (J = 1 for the
     /// incompressible models, the area ratio for St. Venant–Kirchhoff), then

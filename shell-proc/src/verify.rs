@@ -13,7 +13,7 @@
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
 //! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts; CA over three uniform refinements is reported (these leaflets close along lines, so CA is the r_c band around them and is not required to converge). The leaflets' CAs are reported: the closed state may break the three-fold symmetry (which free edge lies over which), so they are not required to agree |
-//! | `design-valve-closure` | the leaflets of the paper's design x* on the default root (the geometry pipeline, [`crate::valve::design_leaflets`]) clamped along their attachment and commissure lines close under 80 mmHg the same way: every leaflet coapts, and CA converges over 6×8, 12×16, 24×32 elements per leaflet (the second change less than 0.75 of the first) |
+//! | `design-valve-closure` | the leaflets of the paper's design x* on the default root (the geometry pipeline, [`crate::valve::design_leaflets`]) clamped along their attachment and commissure lines close under 80 mmHg the same way (r_c 0.05 cm, only pairs closer than r_c in the reference excluded): every leaflet coapts, and CA (against the surfaces, [`Shell::coaptation_area`]) converges over 6×8, 12×16, 24×32 elements per leaflet (the second change less than 0.75 of the first) |
 //! | `cantilever-moment` | cantilever under the end moment 2πEI/L rolls into a closed circle: the tip returns to the root within 1 % of L; at M/2 the tip sits where the arc of radius 2EI/M puts it |
 //! | `plate-vibration` | simply supported square plate: first frequency within 1 %; free vibration with ρ∞ = 1 conserves energy to 1e-6 over 1,000 steps; a large-amplitude one with ρ∞ = 0.5 stays bounded (energy never grows) |
 //!
@@ -747,10 +747,15 @@ fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
 /// Result of a valve closure run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Closure {
-    /// Coaptation area at the end, cm² (all leaflets).
+    /// Coaptation area at the end by the paper's count (quadrature points in an active
+    /// pair, [`Shell::contact_area`]), cm² (all leaflets).
     pub ca: f64,
     /// CA per leaflet.
     pub ca_leaflets: Vec<f64>,
+    /// Coaptation area against the surfaces ([`Shell::coaptation_area`]), cm² (all leaflets).
+    pub ca_surface: f64,
+    /// The same per leaflet.
+    pub ca_surface_leaflets: Vec<f64>,
     /// Largest displacement, cm.
     pub max_displacement: f64,
     /// Steps, and Newton iterations per step on average.
@@ -916,6 +921,7 @@ fn closure_of(
     }
     shell.update_contact(&state.u);
     let ca_leaflets = shell.contact_area();
+    let ca_surface_leaflets = shell.coaptation_area(&state.u);
     let max_displacement = state
         .u
         .chunks(3)
@@ -924,6 +930,8 @@ fn closure_of(
     Ok(Closure {
         ca: ca_leaflets.iter().sum(),
         ca_leaflets,
+        ca_surface: ca_surface_leaflets.iter().sum(),
+        ca_surface_leaflets,
         max_displacement,
         steps,
         newton_per_step: newton as f64 / steps as f64,
@@ -969,23 +977,27 @@ fn valve_closure_check(
     let mut cas = Vec::new();
     for &(nu, nv) in meshes {
         let c = close(nu, nv)?;
-        let mean = c.ca / 3.0;
+        let mean = c.ca_surface / 3.0;
         let spread = c
-            .ca_leaflets
+            .ca_surface_leaflets
             .iter()
             .map(|a| (a - mean).abs())
             .fold(0.0, f64::max)
             / mean;
-        let min = c.ca_leaflets.iter().fold(f64::INFINITY, |m, a| m.min(*a));
+        let min = c
+            .ca_surface_leaflets
+            .iter()
+            .fold(f64::INFINITY, |m, a| m.min(*a));
         rows.push(Check::new(
             name,
             format!(
-                "{nu}×{nv}: every leaflet coapts: CA = {:.4} cm² (leaflets {:.4}, {:.4}, {:.4}, spread {:.1} %; {} steps, {:.2} Newton/step, {:.1} s)",
-                c.ca,
-                c.ca_leaflets[0],
-                c.ca_leaflets[1],
-                c.ca_leaflets[2],
+                "{nu}×{nv}: every leaflet coapts: CA = {:.4} cm² (leaflets {:.4}, {:.4}, {:.4}, spread {:.1} %; pair count {:.4}; {} steps, {:.2} Newton/step, {:.1} s)",
+                c.ca_surface,
+                c.ca_surface_leaflets[0],
+                c.ca_surface_leaflets[1],
+                c.ca_surface_leaflets[2],
                 100.0 * spread,
+                c.ca,
                 c.steps,
                 c.newton_per_step,
                 c.seconds
@@ -994,15 +1006,18 @@ fn valve_closure_check(
             0.0,
             0.0,
         ));
-        cas.push(c.ca);
+        cas.push(c.ca_surface);
     }
     if cas.len() == 3 && converge {
         let ratio = (cas[2] - cas[1]).abs() / (cas[1] - cas[0]).abs();
         rows.push(Check::new(
             name,
             format!(
-                "CA convergence {:.4} → {:.4} → {:.4} cm²: |ΔCA| ratio of the two refinements",
-                cas[0], cas[1], cas[2]
+                "CA convergence {:.4} → {:.4} → {:.4} cm² (Richardson limit {:.4}): |ΔCA| ratio of the two refinements",
+                cas[0],
+                cas[1],
+                cas[2],
+                cas[2] + (cas[2] - cas[1]) * ratio / (1.0 - ratio)
             ),
             ratio,
             0.0,
