@@ -1154,12 +1154,27 @@ impl Shell {
                 }
             }
         }
-        for ((ea, eb), g) in groups {
-            let (na, nbn) = (self.elements[ea].nodes.len(), self.elements[eb].nodes.len());
+        // The element-pair blocks, computed in parallel a chunk at a time (bounded memory),
+        // scattered serially into the shared matrix.
+        let groups: Vec<((usize, usize), Group)> = groups.into_iter().collect();
+        for &((ea, eb), _) in &groups {
+            if !self.contact_maps.contains_key(&(ea, eb)) {
+                let dofs: Vec<usize> = [
+                    self.elements[ea].dofs.as_slice(),
+                    self.elements[eb].dofs.as_slice(),
+                ]
+                .concat();
+                let map = scatter_map(&self.pattern, &dofs);
+                self.contact_maps.insert((ea, eb), map);
+            }
+        }
+        let (elements, qps) = (&self.elements, &self.qps);
+        let block = |&((ea, eb), ref g): &((usize, usize), Group)| -> Vec<f64> {
+            let (na, nbn) = (elements[ea].nodes.len(), elements[eb].nodes.len());
             let n = 3 * (na + nbn);
             let mut ke = vec![0.0; n * n];
             for (qa, (hsum, cross_b)) in &g.a {
-                let ra = &self.qps[*qa].basis[0];
+                let ra = &qps[*qa].basis[0];
                 for a in 0..na {
                     for b in 0..na {
                         let s = ra[a] * ra[b];
@@ -1183,7 +1198,7 @@ impl Shell {
                 }
             }
             for (qb, hsum) in &g.b {
-                let rb = &self.qps[*qb].basis[0];
+                let rb = &qps[*qb].basis[0];
                 for a in 0..nbn {
                     for b in 0..nbn {
                         let s = rb[a] * rb[b];
@@ -1195,17 +1210,15 @@ impl Shell {
                     }
                 }
             }
-            let map = self.contact_maps.entry((ea, eb)).or_insert_with(|| {
-                let dofs: Vec<usize> = [
-                    self.elements[ea].dofs.as_slice(),
-                    self.elements[eb].dofs.as_slice(),
-                ]
-                .concat();
-                scatter_map(&self.pattern, &dofs)
-            });
+            ke
+        };
+        for chunk in groups.chunks(64) {
+            let blocks: Vec<Vec<f64>> = chunk.par_iter().map(block).collect();
             let vals = self.k.values_mut();
-            for (k, &pos) in map.iter().enumerate() {
-                vals[pos] += ke[k];
+            for (((ea, eb), _), ke) in chunk.iter().zip(&blocks) {
+                for (k, &pos) in self.contact_maps[&(*ea, *eb)].iter().enumerate() {
+                    vals[pos] += ke[k];
+                }
             }
         }
         psi
