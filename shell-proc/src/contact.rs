@@ -42,37 +42,16 @@ pub struct Pair {
 /// The active pairs among points `x` (current), with patches `patch` and reference positions
 /// `x_ref`.
 pub fn find_pairs(x: &[V3], patch: &[usize], x_ref: &[V3], p: &ContactParams) -> Vec<Pair> {
-    let h = p.radius;
-    let cell = |y: &V3| {
-        [
-            (y[0] / h).floor() as i64,
-            (y[1] / h).floor() as i64,
-            (y[2] / h).floor() as i64,
-        ]
-    };
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-    for (i, y) in x.iter().enumerate() {
-        grid.entry(cell(y)).or_default().push(i);
-    }
+    let grid = Grid::new(x, p.radius);
     let mut pairs = Vec::new();
     for (a, y) in x.iter().enumerate() {
-        let c = cell(y);
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &b in list {
-                        if patch[b] <= patch[a] {
-                            continue;
-                        }
-                        let d = dist(y, &x[b]);
-                        if d < p.radius && d > 0.0 && dist(&x_ref[a], &x_ref[b]) >= p.exclude {
-                            pairs.push(Pair { a, b, d });
-                        }
-                    }
-                }
+        for b in grid.near(y) {
+            if patch[b] <= patch[a] {
+                continue;
+            }
+            let d = dist(y, &x[b]);
+            if d < p.radius && d > 0.0 && dist(&x_ref[a], &x_ref[b]) >= p.exclude {
+                pairs.push(Pair { a, b, d });
             }
         }
     }
@@ -100,45 +79,24 @@ pub fn near_surface(
 ) -> Vec<bool> {
     let smax = cell.iter().fold(0.0f64, |m, c| m.max(*c));
     let h = p.radius + smax;
-    let key = |y: &V3| {
-        [
-            (y[0] / h).floor() as i64,
-            (y[1] / h).floor() as i64,
-            (y[2] / h).floor() as i64,
-        ]
-    };
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-    for (i, y) in x.iter().enumerate() {
-        grid.entry(key(y)).or_default().push(i);
-    }
+    let grid = Grid::new(x, h);
     let mut on = vec![false; x.len()];
     for (a, y) in x.iter().enumerate() {
-        let c = key(y);
         // (tangential offset, normal distance, cell) of the best candidate.
         let mut best: Option<(f64, f64, f64)> = None;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &b in list {
-                        if patch[b] == patch[a] || dist(&x_ref[a], &x_ref[b]) < p.exclude {
-                            continue;
-                        }
-                        let r: V3 = std::array::from_fn(|k| y[k] - x[b][k]);
-                        let d2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-                        if d2 >= h * h {
-                            continue;
-                        }
-                        let dn =
-                            (r[0] * normal[b][0] + r[1] * normal[b][1] + r[2] * normal[b][2]).abs();
-                        let dt = (d2 - dn * dn).max(0.0).sqrt();
-                        if best.is_none_or(|(t, _, _)| dt < t) {
-                            best = Some((dt, dn, cell[b]));
-                        }
-                    }
-                }
+        for b in grid.near(y) {
+            if patch[b] == patch[a] || dist(&x_ref[a], &x_ref[b]) < p.exclude {
+                continue;
+            }
+            let r: V3 = std::array::from_fn(|k| y[k] - x[b][k]);
+            let d2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            if d2 >= h * h {
+                continue;
+            }
+            let dn = (r[0] * normal[b][0] + r[1] * normal[b][1] + r[2] * normal[b][2]).abs();
+            let dt = (d2 - dn * dn).max(0.0).sqrt();
+            if best.is_none_or(|(t, _, _)| dt < t) {
+                best = Some((dt, dn, cell[b]));
             }
         }
         if let Some((dt, dn, s)) = best {
@@ -146,6 +104,40 @@ pub fn near_surface(
         }
     }
     on
+}
+
+/// Points binned on a uniform grid of cell `h`: the points within `h` of a place are in its
+/// cell and the 26 around it.
+struct Grid {
+    h: f64,
+    cells: HashMap<[i64; 3], Vec<usize>>,
+}
+
+impl Grid {
+    fn new(x: &[V3], h: f64) -> Self {
+        let mut g = Self {
+            h,
+            cells: HashMap::new(),
+        };
+        for (i, y) in x.iter().enumerate() {
+            g.cells.entry(g.key(y)).or_default().push(i);
+        }
+        g
+    }
+
+    fn key(&self, y: &V3) -> [i64; 3] {
+        y.map(|c| (c / self.h).floor() as i64)
+    }
+
+    /// The points of the cells around `y` (a superset of those within `h`).
+    fn near(&self, y: &V3) -> impl Iterator<Item = usize> + '_ {
+        let c = self.key(y);
+        (-1..=1)
+            .flat_map(move |dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| [dx, dy, dz])))
+            .filter_map(move |d| self.cells.get(&[c[0] + d[0], c[1] + d[1], c[2] + d[2]]))
+            .flatten()
+            .copied()
+    }
 }
 
 fn dist(a: &V3, b: &V3) -> f64 {

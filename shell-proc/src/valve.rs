@@ -29,8 +29,11 @@ use iga::multipatch::Face;
 use iga::surface::NurbsSurface;
 
 use crate::ShellError;
+use crate::contact::ContactParams;
+use crate::kinematics::Section;
 use crate::kinematics::V3;
-use crate::shell::{Constraint, Patch};
+use crate::material::Material;
+use crate::shell::{Constraint, Patch, Shell};
 
 /// Dimensions of the analytic valve (cm).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,6 +120,40 @@ pub fn clamped_leaflets() -> Vec<Constraint> {
             })
         })
         .collect()
+}
+
+/// The three leaflets `leaflets` (`leaflet-1..3`) as one shell with the paper's material (Fung
+/// c₀ 2e6, c₁ 2e5, c₂ 100 dyn/cm², thickness 0.0386 cm, ρ 1), [`clamped_leaflets`], mass-
+/// proportional `damping` and `contact`.
+///
+/// # Errors
+/// Bad patches or constraints.
+pub fn valve_shell(
+    leaflets: Vec<Patch>,
+    damping: f64,
+    contact: ContactParams,
+) -> Result<Shell, ShellError> {
+    let mut shell = Shell::new(
+        leaflets,
+        Section::new(Material::fung(2.0e6, 2.0e5, 100.0)?, 0.0386, 3),
+        1.0,
+        damping,
+        &clamped_leaflets(),
+    )?;
+    shell.set_contact(Some(contact))?;
+    Ok(shell)
+}
+
+/// Per-patch follower pressures of magnitude `p` (dyn/cm²) acting on each leaflet's aortic
+/// side, the side its reference normals face +z on average: the pressure pushes away from it.
+pub fn aortic_pressure(shell: &Shell, p: f64) -> Vec<f64> {
+    let zero = vec![0.0; 3 * shell.num_nodes()];
+    let (normals, _) = shell.quadrature_normals(&zero);
+    let mut sign = vec![0.0; shell.patches().len()];
+    for (q, (patch, _, _)) in shell.quadrature_points().enumerate() {
+        sign[patch] += normals[q][2];
+    }
+    sign.iter().map(|s: &f64| -s.signum() * p).collect()
 }
 
 /// The leaflet `name` on `surface` (s across, t from the attachment to the free edge), with

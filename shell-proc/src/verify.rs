@@ -75,19 +75,7 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
             valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT)
         }),
         "design-valve-closure" => {
-            valve_closure_check("design-valve-closure", quick, true, &|nu, nv| {
-                design_valve_closure(
-                    &Default::default(),
-                    nu,
-                    nv,
-                    80.0,
-                    0.01,
-                    0.03,
-                    2e-4,
-                    2e4,
-                    DESIGN_VALVE_CONTACT,
-                )
-            })
+            valve_closure_check("design-valve-closure", quick, true, &design_check_closure)
         }
         _ => Err(ShellError::param(
             "check",
@@ -815,6 +803,26 @@ pub fn design_valve_closure(
     closure_of(leaflets, mmhg, ramp, t_end, dt, damping, contact)
 }
 
+/// The closure of `design-valve-closure` at `nu` × `nv` elements per leaflet: the paper's
+/// design x* on the default root, 80 mmHg ramped over 10 ms and held to 30 ms, Δt 2e-4,
+/// damping 2e4 s⁻¹, [`DESIGN_VALVE_CONTACT`].
+///
+/// # Errors
+/// As [`design_valve_closure`].
+pub fn design_check_closure(nu: usize, nv: usize) -> Result<Closure, ShellError> {
+    design_valve_closure(
+        &Default::default(),
+        nu,
+        nv,
+        80.0,
+        0.01,
+        0.03,
+        2e-4,
+        2e4,
+        DESIGN_VALVE_CONTACT,
+    )
+}
+
 /// The damped quasi-static closure of three leaflets `leaflet-1..3` with clamped attachment
 /// and commissure edges.
 fn closure_of(
@@ -827,22 +835,8 @@ fn closure_of(
     contact: ContactParams,
 ) -> Result<Closure, ShellError> {
     let t0 = std::time::Instant::now();
-    let mut shell = Shell::new(
-        leaflets,
-        Section::new(Material::fung(2.0e6, 2.0e5, 100.0)?, 0.0386, 3),
-        1.0,
-        damping,
-        &crate::valve::clamped_leaflets(),
-    )?;
-    shell.set_contact(Some(contact))?;
-    // The aortic side is the one facing +z at the belly: push away from it.
-    let zero = vec![0.0; 3 * shell.num_nodes()];
-    let (normals, _) = shell.quadrature_normals(&zero);
-    let mut sign = [0.0; 3];
-    for (q, (patch, _, _)) in shell.quadrature_points().enumerate() {
-        sign[patch] += normals[q][2];
-    }
-    let p = mmhg * 1333.22;
+    let mut shell = crate::valve::valve_shell(leaflets, damping, contact)?;
+    let full = crate::valve::aortic_pressure(&shell, mmhg * 1333.22);
     let alpha = GenAlpha::from_rho_inf(0.5);
     let mut state = State::zeros(3 * shell.num_nodes());
     let steps = (t_end / dt).round() as usize;
@@ -852,7 +846,7 @@ fn closure_of(
     let pressure = |t: f64| -> Loads {
         let f = (t / ramp).min(1.0);
         Loads {
-            pressure: sign.iter().map(|s: &f64| -s.signum() * p * f).collect(),
+            pressure: full.iter().map(|p| p * f).collect(),
             ..Loads::default()
         }
     };
