@@ -9,7 +9,7 @@
 
 use artery_proc::material::NeoHookean;
 use artery_proc::prestress::{PrestressParams, compute_prestress};
-use artery_proc::verify::{MMHG, chung_hulbert, tube};
+use artery_proc::verify::{MMHG, tube};
 use artery_proc::wall::{Constraint, Loads, State, Wall, predict};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
@@ -48,7 +48,8 @@ fn newton(c: &mut Criterion) {
         wall.num_dofs()
     );
     let n = wall.num_dofs();
-    let alpha = chung_hulbert(0.5);
+    // The parameters the wall runs with under the coupler.
+    let alpha = timeint::GenAlpha::from_rho_inf(0.5);
     let dt = 1e-4;
     let prev = State::zeros(n);
     let loads = Loads {

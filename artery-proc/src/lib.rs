@@ -94,13 +94,11 @@ impl ArteryError {
     }
 }
 
-/// Builds the subsolver that `cfg.kind` names.
+/// Builds the solver participant (kind `solver`; stubs run as `valsalva-stub`).
 ///
 /// # Errors
-/// An unknown kind or bad parameters.
+/// Another kind, or bad parameters.
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
-    match cfg.kind.as_str() {
-        "solver" => Ok(Box::new(participant::ArteryParticipant::new(cfg)?)),
-        _ => stubs::build(cfg),
-    }
+    protocol::subsolver::require_solver(cfg, "artery-proc")?;
+    Ok(Box::new(participant::ArteryParticipant::new(cfg)?))
 }

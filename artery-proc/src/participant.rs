@@ -55,8 +55,8 @@ use serde::Deserialize;
 use crate::ArteryError;
 use crate::material::{NeoHookean, principal, von_mises};
 use crate::prestress::read_prestress;
-use crate::verify::tube;
 use crate::wall::{Attachment, Constraint, Loads, NewtonParams, State, Wall, predict};
+use iga::multipatch::ring_tube_mesh as tube;
 
 /// The participant's parameters.
 #[derive(Clone, Debug, Deserialize)]
@@ -634,11 +634,14 @@ impl Subsolver for ArteryParticipant {
     }
 
     fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(self.state.encode())
+        Ok(protocol::message::encode(&self.state))
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        self.state = State::decode(bytes, self.state.u.len(), "artery")?;
+        let st: State =
+            protocol::message::decode(bytes).map_err(|e| format!("artery checkpoint: {e}"))?;
+        st.check_len(self.state.u.len(), "artery")?;
+        self.state = st;
         Ok(())
     }
 }

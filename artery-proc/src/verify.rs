@@ -11,8 +11,7 @@
 //! | `prestress` | S₀ for 100 mmHg: the loaded prestressed tube moves < 1e-3 of the unprestressed displacement; unloading shrinks it |
 //! | `breathing` | undamped breathing mode of a thin tube at the analytic frequency within 1 %; damped decay rate within 1 % |
 
-use iga::multipatch::{Multipatch, ring_tube};
-use protocol::message::GenAlpha;
+use timeint::GenAlpha;
 
 use crate::ArteryError;
 use crate::material::NeoHookean;
@@ -51,12 +50,8 @@ pub fn main(args: &[String]) -> std::process::ExitCode {
     protocol::verify::main("artery-proc", args, CHECKS, run)
 }
 
-/// A thick tube a ≤ r ≤ b, quadratic, `nr` × `nt` (per 90° patch) × `nz` elements.
-pub fn tube(a: f64, b: f64, length: f64, nr: usize, nt: usize, nz: usize) -> Multipatch {
-    ring_tube(a, b, length)
-        .refined_with(|_| ([2, 2, 2], [nr, nt, nz]))
-        .expect("uniform refinement of the ring tube")
-}
+/// The ring tube refined uniformly (see [`ring_tube_mesh`]).
+pub use iga::multipatch::ring_tube_mesh as tube;
 
 /// Plane strain with the two symmetry planes that remove the rigid modes.
 fn plane_strain() -> Vec<Constraint> {
@@ -277,7 +272,8 @@ fn sliding(quick: bool) -> Result<Vec<Check>, ArteryError> {
     ];
     let mut wall = Wall::new(tube(a, b, len, 2, nt, nz), mat, 1.0, 1e4, &constraints)?;
     let n = wall.num_dofs();
-    let alpha = chung_hulbert(0.5);
+    // The parameters every process runs under the coupler.
+    let alpha = GenAlpha::from_rho_inf(0.5);
     let dt = 1e-4;
     let mut state = State::zeros(n);
     for s in 0..steps {
@@ -337,20 +333,6 @@ fn sliding(quick: bool) -> Result<Vec<Check>, ArteryError> {
             0.0,
         ),
     ])
-}
-
-/// The generalized-α parameters of Chung & Hulbert for a second-order system.
-pub fn chung_hulbert(rho_inf: f64) -> GenAlpha {
-    let alpha_m = (2.0 - rho_inf) / (1.0 + rho_inf);
-    let alpha_f = 1.0 / (1.0 + rho_inf);
-    let gamma = 0.5 + alpha_m - alpha_f;
-    GenAlpha {
-        rho_inf,
-        alpha_m,
-        alpha_f,
-        gamma,
-        beta: 0.25 * (1.0 + alpha_m - alpha_f).powi(2),
-    }
 }
 
 /// Prestress for 100 mmHg on a tube: the prestressed tube under the same load moves < 1e-3
@@ -498,7 +480,7 @@ fn breathing_run(
         state.v[3 * g] = v0 * p[0] / r;
         state.v[3 * g + 1] = v0 * p[1] / r;
     }
-    let alpha = chung_hulbert(1.0);
+    let alpha = GenAlpha::from_rho_inf(1.0);
     let dt = period / per_period as f64;
     let steps = (periods * per_period as f64).round() as usize;
     let mut hist = vec![0.0];

@@ -47,7 +47,8 @@ use iga::krylov::{Gmres, GmresParams, Preconditioner};
 use iga::multipatch::{Multipatch, PatchFace};
 use iga::solve::{Cholesky, SparseLu};
 use nalgebra::Vector3;
-use protocol::message::GenAlpha;
+use timeint::GenAlpha;
+use timeint::second_order::{Levels, Tangent};
 
 use crate::ArteryError;
 use crate::material::{NeoHookean, Sym, VOIGT, right_cauchy_green, sym_to_mat};
@@ -120,7 +121,7 @@ pub struct NewtonInfo {
     pub seconds: (f64, f64),
 }
 
-pub use protocol::state::{State, predict};
+pub use timeint::second_order::{State, predict};
 
 /// How a Newton solve treats time.
 #[derive(Clone, Copy, Debug)]
@@ -702,21 +703,14 @@ impl Wall {
         let (u_alpha, inertia, scale, mass_coef) = match time {
             Time::Static => (u.to_vec(), None, 1.0, 0.0),
             Time::Dynamic { prev, dt, alpha } => {
-                let (a1, v1) = alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u);
-                let (am, af) = (alpha.alpha_m, alpha.alpha_f);
-                let mut ua = vec![0.0; n];
-                let mut g = vec![0.0; n];
-                for i in 0..n {
-                    ua[i] = prev.u[i] + af * (u[i] - prev.u[i]);
-                    let a_m = prev.a[i] + am * (a1[i] - prev.a[i]);
-                    let v_f = prev.v[i] + af * (v1[i] - prev.v[i]);
-                    g[i] = a_m + self.c_damp * v_f;
-                }
+                let lv = Levels::new(prev, u, dt, alpha);
+                let g: Vec<f64> = (0..n)
+                    .map(|i| lv.a_m[i] + self.c_damp * lv.v_f[i])
+                    .collect();
                 // d(residual)/dy_{n+1} = αf K + (αm/(βΔt²) + αf γ c/(βΔt)) M; divided by αf.
-                let b = alpha.beta;
-                let mc =
-                    self.rho * (am / (af * b * dt * dt) + self.c_damp * alpha.gamma / (b * dt));
-                (ua, Some(g), af, mc)
+                let t = Tangent::new(dt, alpha);
+                let mc = self.rho * (t.mass + self.c_damp * t.velocity) / t.stiffness;
+                (lv.u_f, Some(g), t.stiffness, mc)
             }
         };
         let bad = Mutex::new(None);

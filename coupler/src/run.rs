@@ -748,19 +748,19 @@ impl Engine<'_> {
         let uf = self.field_index(&m.fluid_velocity).expect("validated");
         let us = self.field_index(&m.structure_velocity).expect("validated");
         let nf = m.normal.as_ref().and_then(|n| self.field_index(n));
-        let (mut worst, mut diss) = (0.0f64, 0.0);
+        let mismatch = timeint::multiplier::normal_mismatch(
+            &self.fields[uf].value,
+            &self.fields[us].value,
+            nf.map(|nf| self.fields[nf].value.as_slice()),
+            m.dim,
+        );
         let mut lambda = std::mem::take(&mut self.fields[mf].value);
-        for (i, l) in lambda.iter_mut().enumerate() {
-            let mut dun = 0.0;
-            for d in 0..m.dim {
-                let j = i * m.dim + d;
-                let n = nf.map_or(1.0, |nf| self.fields[nf].value[j]);
-                dun += (self.fields[uf].value[j] - self.fields[us].value[j]) * n;
-            }
-            *l = (*l + m.beta * dun) / (1.0 + m.r);
-            worst = worst.max(dun.abs());
-            diss += m.beta * dun * dun * info.dt;
+        let upd = timeint::multiplier::Multiplier {
+            beta: m.beta,
+            r: m.r,
         }
+        .update(&mut lambda, &mismatch, info.dt);
+        let (worst, diss) = (upd.max_mismatch, upd.dissipation);
         self.dissipation += diss;
         let mean = if lambda.is_empty() {
             0.0

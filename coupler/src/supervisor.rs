@@ -1,8 +1,8 @@
 //! Starting, watching and stopping participants.
 //!
 //! A [`Launcher`] starts one participant and hands back the coupler's end of its link and a
-//! [`Handle`] to watch it. [`ProcessLauncher`] runs `<role>-proc` programs over iceoryx2 (the
-//! product); [`ThreadLauncher`] runs subsolvers in threads over the in-memory transport (tests).
+//! [`Handle`] to watch it. [`ProcessLauncher`] runs `<role>-proc` programs (and
+//! `valsalva-stub` for stub kinds) over iceoryx2 (the product); [`ThreadLauncher`] runs subsolvers in threads over the in-memory transport (tests).
 //!
 //! Children run in their own process group (a terminal's Ctrl-C reaches only the coupler, which
 //! then shuts them down in order) and get SIGKILL if the coupler dies (`PR_SET_PDEATHSIG`), so
@@ -173,6 +173,9 @@ pub trait Launcher {
     fn teardown(&mut self, _run_id: &str) {}
 }
 
+/// The program of every stub participant (the `stubs` crate's binary).
+pub const STUB_PROGRAM: &str = "valsalva-stub";
+
 /// Runs participants as processes over iceoryx2.
 pub struct ProcessLauncher {
     /// Where participant programs are looked for first (default: next to `valsalva`).
@@ -201,11 +204,16 @@ impl ProcessLauncher {
         if let Some(prog) = &p.program {
             return case.dir.join(prog);
         }
-        let name = ROLES
-            .iter()
-            .find(|r| r.0 == p.role)
-            .map(|r| r.1)
-            .unwrap_or("valsalva-participant");
+        // The physics run as `<role>-proc`, every stub kind as `valsalva-stub`.
+        let name = if p.kind == protocol::subsolver::SOLVER_KIND {
+            ROLES
+                .iter()
+                .find(|r| r.0 == p.role)
+                .map(|r| r.1)
+                .unwrap_or("valsalva-participant")
+        } else {
+            STUB_PROGRAM
+        };
         let dirs = self.bin_dir.clone().into_iter().chain(
             std::env::current_exe()
                 .ok()

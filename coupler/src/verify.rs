@@ -350,8 +350,9 @@ fn chain_damping(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     let slope = pts.iter().map(|(x, y)| (x - mx) * (y - my)).sum::<f64>()
         / pts.iter().map(|(x, _)| (x - mx).powi(2)).sum::<f64>();
     let measured = (slope / 2.0).exp();
-    let p = protocol::GenAlpha::from_rho_inf(rho);
-    let reference = stubs::genalpha::spectral_radius(omega_dt, &p);
+    // The closed-form amplification matrix of the parameters, not the integrator stepped.
+    let p = timeint::GenAlpha::from_rho_inf(rho);
+    let reference = timeint::amplification::second_order_radius(omega_dt, &p);
     Ok(vec![Row::new(
         "spring-chain-damping",
         format!("decay per step of the highest mode, ωΔt = {omega_dt}, ρ∞ = {rho}"),

@@ -31,7 +31,7 @@ fn main() {
         s.set_immersed(pts, false).unwrap();
         println!("locating them: {:.3} s", t.elapsed().as_secs_f64());
     }
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let dt = 1e-3;
     let params = NewtonParams {
         rtol: 1e-4,
@@ -42,9 +42,7 @@ fn main() {
     for n in 0..steps {
         let t = (n as f64 + ga.alpha_f) * dt;
         s.set_body_force([0.0, 0.0, 100.0 * (7.68 * t).cos()]);
-        let info = s
-            .step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &params)
-            .unwrap();
+        let info = s.step(dt, ga, &params).unwrap();
         newton += info.iterations;
         asm += info.assembly_seconds;
         sol += info.solve_seconds;

@@ -76,13 +76,11 @@ fn fmt_history(r: &[f64]) -> String {
         .join(" → ")
 }
 
-/// Builds the subsolver that `cfg.kind` names.
+/// Builds the solver participant (kind `solver`; stubs run as `valsalva-stub`).
 ///
 /// # Errors
-/// An unknown kind or bad parameters.
+/// Another kind, or bad parameters.
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
-    match cfg.kind.as_str() {
-        "solver" => Ok(Box::new(participant::FluidParticipant::new(cfg)?)),
-        _ => stubs::build(cfg),
-    }
+    protocol::subsolver::require_solver(cfg, "fluid-proc")?;
+    Ok(Box::new(participant::FluidParticipant::new(cfg)?))
 }

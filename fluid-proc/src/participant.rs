@@ -86,8 +86,8 @@ use crate::FluidError;
 use crate::mesh_motion::MeshMotion;
 use crate::sampling::{Plane, PlaneSampler};
 use crate::solver::{FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr};
-use crate::verify::pipe;
 use crate::vms::{Fluid, Stabilization};
+use iga::multipatch::ogrid_pipe as pipe;
 
 /// 1 mmHg in dyn/cm².
 pub const MMHG: f64 = 1333.22;
@@ -926,18 +926,12 @@ impl Subsolver for FluidParticipant {
             s.set_immersed(pts, spec.allow_outside)?;
         }
         let a = step.alpha;
-        let info = s
-            .step(
-                step.dt,
-                (a.alpha_m, a.alpha_f, a.gamma),
-                &NewtonParams::default(),
+        let info = s.step(step.dt, a, &NewtonParams::default()).map_err(|e| {
+            format!(
+                "fluid at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
+                step.step, step.t
             )
-            .map_err(|e| {
-                format!(
-                    "fluid at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
-                    step.step, step.t
-                )
-            })?;
+        })?;
         self.last_newton = info.iterations;
         self.write_outputs(Some(a.alpha_f), outputs)
     }

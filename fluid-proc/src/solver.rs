@@ -38,6 +38,9 @@ use iga::locate::{LocateParams, Location, Locator};
 use iga::multipatch::{Multipatch, PatchFace};
 use iga::solve::SparseLu;
 
+use timeint::GenAlpha;
+use timeint::first_order;
+
 use crate::FluidError;
 use crate::vms::{Fluid, Stabilization, VmsKernel};
 
@@ -1165,7 +1168,8 @@ impl FluidSolver {
         Ok(info)
     }
 
-    /// One generalized-α step of size `dt` with (αm, αf, γ) = `alpha` from the current state;
+    /// One generalized-α step of size `dt` with the parameters `alpha` (first-order form,
+    /// [`timeint::first_order`]) from the current state;
     /// velocity data and pressures must hold their values at the new level (tractions at
     /// n + αf).
     ///
@@ -1174,7 +1178,7 @@ impl FluidSolver {
     pub fn step(
         &mut self,
         dt: f64,
-        alpha: (f64, f64, f64),
+        alpha: GenAlpha,
         params: &NewtonParams,
     ) -> Result<NewtonInfo, FluidError> {
         if !(dt.is_finite() && dt > 0.0) {
@@ -1183,11 +1187,13 @@ impl FluidSolver {
                 format!("must be positive, got {dt}"),
             ));
         }
-        let (am, af, gamma) = alpha;
+        let af = alpha.alpha_f;
         let un = self.up.clone();
         let an = self.acc.clone();
-        let mut x = un.clone();
+        let mut x: Vec<f64> = un.iter().map(|&y| first_order::predict(y)).collect();
         self.impose(&mut x);
+        // Velocities at n + αf and their rates at n + αm; the pressure (every fourth
+        // unknown) has no rate and enters at n + 1.
         let level = |x: &[f64]| -> (Vec<f64>, Vec<f64>) {
             let mut up = vec![0.0; x.len()];
             let mut acc = vec![0.0; x.len()];
@@ -1196,20 +1202,19 @@ impl FluidSolver {
                     up[k] = x[k];
                     continue;
                 }
-                let a1 = (x[k] - un[k]) / (gamma * dt) - (1.0 - gamma) / gamma * an[k];
-                acc[k] = an[k] + am * (a1 - an[k]);
-                up[k] = un[k] + af * (x[k] - un[k]);
+                (up[k], acc[k]) = first_order::levels(dt, alpha, un[k], an[k], x[k]);
             }
             (up, acc)
         };
+        let tangent = first_order::Tangent::new(dt, alpha);
         let info = self.newton(&mut x, params, |x| {
             let (up, acc) = level(x);
             Levels {
                 up,
                 acc: Some(acc),
                 dt: Some(dt),
-                c_a: am / (gamma * dt),
-                c_u: af,
+                c_a: tangent.rate,
+                c_u: tangent.value,
                 af,
             }
         })?;
@@ -1224,7 +1229,7 @@ impl FluidSolver {
         }
         for k in 0..x.len() {
             if k % 4 != 3 {
-                self.acc[k] = (x[k] - un[k]) / (gamma * dt) - (1.0 - gamma) / gamma * an[k];
+                self.acc[k] = first_order::rate(dt, alpha, un[k], an[k], x[k]);
             }
         }
         self.up = x;
@@ -1847,8 +1852,8 @@ mod tests {
         let (x, _) = s.mesh().global_points();
         s.add_traction("inlet", 0.0, 0.5).unwrap();
         s.add_traction("outlet", 0.0, 0.5).unwrap();
-        let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
-        let (am, af, gamma) = (ga.alpha_m, ga.alpha_f, ga.gamma);
+        let ga = GenAlpha::from_rho_inf(0.5);
+        let af = ga.alpha_f;
         let mut un = s.state().to_vec();
         for step in 0..3 {
             let v = 0.1 * (step + 1) as f64;
@@ -1860,8 +1865,7 @@ mod tests {
                 })
                 .collect();
             s.set_velocity_values(&wall, &vals).unwrap();
-            s.step(0.005, (am, af, gamma), &NewtonParams::default())
-                .unwrap();
+            s.step(0.005, ga, &NewtonParams::default()).unwrap();
             let blend: Vec<f64> = un
                 .iter()
                 .zip(s.state())

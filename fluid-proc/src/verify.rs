@@ -13,7 +13,7 @@
 //! | `schafer-turek` | the 3D-1Z benchmark (steady Re 20 past a cylinder spanning a channel of square section, [`crate::schafer_turek`]): c_D in [6.05, 6.25], c_L in [0.008, 0.010], Δp in [0.165, 0.175] (the benchmark's ranges; reference = the range's middle, tolerance = its half-width); full: three refinement levels (1,968, 6,696 and 23,940 elements), every value asserted on each except c_L on the coarsest; quick: the coarser level, c_D and Δp asserted, c_L reported |
 //! | `poiseuille` | steady pipe flow at Re 100 (R 0.5, L 5, parabolic inflow), with a traction-free outlet and with a parallel-outflow one ([`PipeOutlet`]): drop of the section-mean pressure from z = 1 to z = 4 against 8μLQ/(πR⁴) within 0.5 %, centreline velocity against 2Q/(πR²) within 0.5 %, outflow = inflow to 1e-6 (the Newton tolerance); with the parallel outlet, which Poiseuille flow satisfies, the mean ∂p/∂z of every unit slab in 1 < z < 4 within 3.7e-4 (DOLFINx's pressure-drop error at 39,000 unknowns in issue 5) |
 
-use iga::multipatch::{Multipatch, ogrid_cylinder};
+use timeint::multiplier::{Multiplier, normal_mismatch};
 
 use crate::FluidError;
 use crate::solver::{FluidSolver, NewtonParams};
@@ -60,13 +60,8 @@ pub fn main(args: &[String]) -> std::process::ExitCode {
     protocol::verify::main("fluid-proc", args, CHECKS, run)
 }
 
-/// An O-grid pipe of radius `radius` and length `length` along z, quadratic, `m` × `m`
-/// elements per patch across (five patches) and `nz` along.
-pub fn pipe(radius: f64, length: f64, m: usize, nz: usize) -> Multipatch {
-    ogrid_cylinder(radius, length, 0.45, None)
-        .refined_with(|_| ([2, 2, 2], [m, m, nz]))
-        .expect("uniform refinement of the O-grid pipe")
-}
+/// The O-grid pipe refined uniformly (see [`ogrid_pipe`]).
+pub use iga::multipatch::ogrid_pipe as pipe;
 
 /// The outlet of the Poiseuille pipe.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -363,7 +358,7 @@ pub fn womersley_on(
         |x| [0.0, 0.0, exact(x).0],
         |x| [0.0, 0.0, -omega * exact(x).1],
     )?;
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let params = NewtonParams {
         rtol: 1e-6,
         ..NewtonParams::default()
@@ -397,7 +392,7 @@ pub fn womersley_on(
                 .collect();
             s.set_mesh_motion(&x, &v)?;
         }
-        let info = s.step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &params)?;
+        let info = s.step(dt, ga, &params)?;
         newton += info.iterations;
         let t = (n + 1) as f64 * dt;
         hist.push((t, s.probe(probe).expect("the axis is inside").0[2]));
@@ -444,7 +439,7 @@ pub fn uniform_on_moving_mesh(m: usize, steps: usize) -> Result<(f64, f64), Flui
     s.set_initial(|_| u0, |_| [0.0; 3])?;
     let (x0, _) = s.mesh().global_points();
     let (omega, dt, amp) = (7.0, 0.01, 0.02);
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let params = NewtonParams {
         rtol: 1e-12,
         atol: 1e-13,
@@ -477,7 +472,7 @@ pub fn uniform_on_moving_mesh(m: usize, steps: usize) -> Result<(f64, f64), Flui
             .flat_map(|p| f(p).map(|g| amp * omega * cs * g))
             .collect();
         s.set_mesh_motion(&x, &v)?;
-        s.step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &params)?;
+        s.step(dt, ga, &params)?;
         for (k, c) in s.state().iter().enumerate() {
             if k % 4 == 3 {
                 worst.1 = worst.1.max(c.abs());
@@ -658,7 +653,7 @@ pub fn windkessel(steps: usize, periods: usize, rho_inf: f64) -> f64 {
         pd: 0.0,
         pc: 0.0,
     };
-    let af = protocol::message::GenAlpha::from_rho_inf(rho_inf).alpha_f;
+    let af = timeint::GenAlpha::from_rho_inf(rho_inf).alpha_f;
     let dt = period / steps as f64;
     // Z = R_p + R_d/(1 + iωR_dC).
     let den = 1.0 + (omega * rd * c).powi(2);
@@ -836,7 +831,7 @@ pub fn immersed_disk_transient(
         disk_points(radius, 0.5 * length, 8 * m, 32 * m, [0.0; 3]),
         false,
     )?;
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let params = NewtonParams {
         rtol: 1e-6,
         ..NewtonParams::default()
@@ -846,17 +841,18 @@ pub fn immersed_disk_transient(
     for n in 0..steps {
         let t = (n as f64 + ga.alpha_f) * dt;
         s.set_pressure(inlet, dp * (t / ramp).min(1.0));
-        newton += s
-            .step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &params)?
-            .iterations;
-        let uf = s.immersed_velocity();
+        newton += s.step(dt, ga, &params)?.iterations;
+        // The coupler's update (timeint::multiplier) with its default r = 0.
+        let flat = |v: &[[f64; 3]]| v.iter().flatten().copied().collect::<Vec<f64>>();
+        let uf = flat(&s.immersed_velocity());
         let pts = s.immersed().expect("the disk is set");
-        let lambda: Vec<f64> = (0..pts.x.len())
-            .map(|k| {
-                let dn: f64 = (0..3).map(|c| (uf[k][c] - pts.u[k][c]) * pts.n[k][c]).sum();
-                pts.lambda[k] + pts.beta_nor * dn
-            })
-            .collect();
+        let mismatch = normal_mismatch(&uf, &flat(&pts.u), Some(&flat(&pts.n)), 3);
+        let mut lambda = pts.lambda.clone();
+        Multiplier {
+            beta: pts.beta_nor,
+            r: 0.0,
+        }
+        .update(&mut lambda, &mismatch, dt);
         let area: f64 = pts.w.iter().sum();
         let mean = lambda.iter().zip(&pts.w).map(|(l, w)| l * w).sum::<f64>() / area;
         s.set_immersed_multipliers(&lambda)?;
@@ -978,7 +974,7 @@ pub fn backflow(
     s.set_velocity(&["lumen"], |_| [0.0; 3])?;
     let inlet = s.add_traction("inlet", 0.0, 0.5)?;
     s.add_traction("outlet", 0.0, gamma)?;
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let params = NewtonParams {
         rtol: 1e-6,
         max_iter: 10,
@@ -994,7 +990,7 @@ pub fn backflow(
     for n in 0..steps {
         let t = (n as f64 + ga.alpha_f) * dt;
         s.set_pressure(inlet, 5000.0 * (2.0 * std::f64::consts::PI * t / 0.4).sin());
-        if let Err(e) = s.step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &params) {
+        if let Err(e) = s.step(dt, ga, &params) {
             out.failed = Some((n, e.to_string()));
             break;
         }

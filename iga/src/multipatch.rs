@@ -559,6 +559,23 @@ pub fn ring_tube(a: f64, b: f64, length: f64) -> Multipatch {
     Multipatch::new(patches, interfaces, bnd, 1e-12).expect("the ring tube matches")
 }
 
+/// [`ring_tube`] refined to `nr` × `nt` × `nz` quadratic elements per patch (the built-in
+/// mesh of the artery's cases and checks).
+pub fn ring_tube_mesh(a: f64, b: f64, length: f64, nr: usize, nt: usize, nz: usize) -> Multipatch {
+    ring_tube(a, b, length)
+        .refined_with(|_| ([2, 2, 2], [nr, nt, nz]))
+        .expect("uniform refinement of the ring tube")
+}
+
+/// The O-grid pipe ([`ogrid_cylinder`] with a core of 0.45 × `radius`, no wall) refined to
+/// `m` × `m` × `nz` quadratic elements per patch (the built-in mesh of the fluid's cases and
+/// checks).
+pub fn ogrid_pipe(radius: f64, length: f64, m: usize, nz: usize) -> Multipatch {
+    ogrid_cylinder(radius, length, 0.45, None)
+        .refined_with(|_| ([2, 2, 2], [m, m, nz]))
+        .expect("uniform refinement of the O-grid pipe")
+}
+
 /// An O-grid cylinder r ≤ `radius`, 0 ≤ z ≤ `length` without polar degeneracy: a core patch
 /// over the square of half-width `core` × `radius` (patch 0; u = x, v = y, w = z) and four ring
 /// patches out to the circle (1–4; u radial, v around). With `wall` = Some(t) four more ring

@@ -5,7 +5,7 @@
 //!
 //! | module | what it holds |
 //! |---|---|
-//! | [`message`] | versioned control messages ([`Down`], [`Up`]), the generalized-α parameters |
+//! | [`message`] | versioned control messages ([`Down`], [`Up`]); they carry the generalized-α parameters of `timeint` |
 //! | [`transport`] | the [`Endpoint`] trait: control messages and in-place field channels |
 //! | [`ipc`] | the iceoryx2 implementation: zero-copy shared memory, spin-then-block waiting |
 //! | [`memory`] | the in-process implementation, for tests |
@@ -33,7 +33,6 @@ pub mod memory;
 pub mod message;
 pub mod participant;
 pub mod process;
-pub mod state;
 pub mod subsolver;
 pub mod transport;
 pub mod verify;

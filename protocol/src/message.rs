@@ -29,77 +29,10 @@ pub const PROTOCOL_VERSION: u32 = 1;
 /// [`Down::OpenFields`].
 pub type FieldId = u32;
 
-/// Parameters of the generalized-α method (Chung–Hulbert for second-order systems, Jansen–
-/// Whiting–Hulbert for first-order ones), shared by every process of a run.
-///
-/// From the spectral radius at infinity ρ∞ ∈ [0, 1]:
-/// αm = (3 − ρ∞)/(2(1 + ρ∞)), αf = 1/(1 + ρ∞), γ = 1/2 + αm − αf, β = (1 + αm − αf)²/4.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct GenAlpha {
-    /// Spectral radius at infinite frequency ρ∞.
-    pub rho_inf: f64,
-    /// αm: the level n + αm at which inertia is evaluated.
-    pub alpha_m: f64,
-    /// αf: the level n + αf at which everything else (and every exchanged field) is evaluated.
-    pub alpha_f: f64,
-    /// γ of the Newmark velocity update.
-    pub gamma: f64,
-    /// β of the Newmark displacement update.
-    pub beta: f64,
-}
-
-impl GenAlpha {
-    /// The parameters for a given ρ∞ (clamped to [0, 1] by the caller's validation).
-    pub fn from_rho_inf(rho_inf: f64) -> Self {
-        let alpha_m = (3.0 - rho_inf) / (2.0 * (1.0 + rho_inf));
-        let alpha_f = 1.0 / (1.0 + rho_inf);
-        let gamma = 0.5 + alpha_m - alpha_f;
-        let beta = 0.25 * (1.0 + alpha_m - alpha_f).powi(2);
-        Self {
-            rho_inf,
-            alpha_m,
-            alpha_f,
-            gamma,
-            beta,
-        }
-    }
-
-    /// The same-velocity predictor of a second-order system from (uₙ, vₙ, aₙ): v = vₙ,
-    /// a = (γ − 1)/γ aₙ, u from the Newmark formula. Returns (u, v, a).
-    pub fn predict(
-        &self,
-        dt: f64,
-        u: &[f64],
-        v: &[f64],
-        a: &[f64],
-    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-        let (b, g) = (self.beta, self.gamma);
-        let an: Vec<f64> = a.iter().map(|x| (g - 1.0) / g * x).collect();
-        let un = (0..u.len())
-            .map(|i| u[i] + dt * v[i] + dt * dt * ((0.5 - b) * a[i] + b * an[i]))
-            .collect();
-        (un, v.to_vec(), an)
-    }
-
-    /// Newmark: aₙ₊₁ and vₙ₊₁ from uₙ₊₁ and the previous (uₙ, vₙ, aₙ). Returns (a, v).
-    pub fn newmark(
-        &self,
-        dt: f64,
-        u0: &[f64],
-        v0: &[f64],
-        a0: &[f64],
-        u1: &[f64],
-    ) -> (Vec<f64>, Vec<f64>) {
-        let (b, g) = (self.beta, self.gamma);
-        let mut a = vec![0.0; u1.len()];
-        let mut v = vec![0.0; u1.len()];
-        for i in 0..u1.len() {
-            a[i] = (u1[i] - u0[i] - dt * v0[i]) / (b * dt * dt) - (0.5 / b - 1.0) * a0[i];
-            v[i] = v0[i] + dt * ((1.0 - g) * a0[i] + g * a[i]);
-        }
-        (a, v)
-    }
-}
+/// The generalized-α parameters every process of a run steps with: computed once by the
+/// coupler (`timeint::GenAlpha::from_rho_inf`) and carried by [`Configure`] and [`StepInfo`].
+/// The numerics live in `timeint`; this crate only carries the values.
+pub use timeint::GenAlpha;
 
 /// One time step (one coupling window) as every process sees it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -362,22 +295,6 @@ pub fn decode<T: for<'de> Deserialize<'de>>(bytes: &[u8]) -> Result<T, crate::Tr
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn gen_alpha_parameters_match_chung_hulbert() {
-        // ρ∞ = 1: the trapezoidal rule.
-        let a = GenAlpha::from_rho_inf(1.0);
-        assert_eq!(
-            (a.alpha_m, a.alpha_f, a.gamma, a.beta),
-            (0.5, 0.5, 0.5, 0.25)
-        );
-        // ρ∞ = 0: asymptotic annihilation, αm = 3/2, αf = 1, γ = 1, β = 9/16.
-        let a = GenAlpha::from_rho_inf(0.0);
-        assert_eq!(
-            (a.alpha_m, a.alpha_f, a.gamma, a.beta),
-            (1.5, 1.0, 1.0, 0.5625)
-        );
-    }
 
     #[test]
     fn messages_round_trip() {

@@ -28,6 +28,27 @@ pub type SolverError = Box<dyn Error + Send + Sync + 'static>;
 /// Result of a subsolver call.
 pub type SolverResult<T> = Result<T, SolverError>;
 
+/// The kind of a real physics participant; every other kind is a stub, run by the
+/// `valsalva-stub` program (the `stubs` crate), so that no solver links the stubs.
+pub const SOLVER_KIND: &str = "solver";
+
+/// Refuses a configuration whose kind is not [`SOLVER_KIND`], for the solver programs' build
+/// functions; `program` names the program in the message.
+///
+/// # Errors
+/// A message naming the kind and the program that runs it.
+pub fn require_solver(cfg: &crate::message::Configure, program: &str) -> SolverResult<()> {
+    if cfg.kind == SOLVER_KIND {
+        return Ok(());
+    }
+    Err(format!(
+        "{program} runs kind `{SOLVER_KIND}`, participant `{}` is of kind `{}`: stubs run as \
+         `valsalva-stub` (the coupler starts it for every other kind)",
+        cfg.participant, cfg.kind
+    )
+    .into())
+}
+
 /// Input fields of one call, read in place.
 pub struct Inputs<'a> {
     names: &'a [String],

@@ -87,13 +87,11 @@ impl ShellError {
     }
 }
 
-/// Builds the subsolver that `cfg.kind` names.
+/// Builds the solver participant (kind `solver`; stubs run as `valsalva-stub`).
 ///
 /// # Errors
-/// An unknown kind or bad parameters.
+/// Another kind, or bad parameters.
 pub fn build(cfg: &Configure) -> SolverResult<Box<dyn Subsolver>> {
-    match cfg.kind.as_str() {
-        "solver" => Ok(Box::new(participant::ShellParticipant::new(cfg)?)),
-        _ => stubs::build(cfg),
-    }
+    protocol::subsolver::require_solver(cfg, "shell-proc")?;
+    Ok(Box::new(participant::ShellParticipant::new(cfg)?))
 }

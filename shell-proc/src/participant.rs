@@ -879,11 +879,14 @@ impl Subsolver for ShellParticipant {
     }
 
     fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(self.state.encode())
+        Ok(protocol::message::encode(&self.state))
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        self.state = State::decode(bytes, self.state.u.len(), "shell")?;
+        let st: State =
+            protocol::message::decode(bytes).map_err(|e| format!("shell checkpoint: {e}"))?;
+        st.check_len(self.state.u.len(), "shell")?;
+        self.state = st;
         Ok(())
     }
 }

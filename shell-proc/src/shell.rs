@@ -26,8 +26,9 @@ use iga::multipatch::{Face, find};
 use iga::quadrature::GaussLegendre;
 use iga::solve::SparseLu;
 use iga::surface::{NurbsSurface, SurfaceBasis};
-use protocol::message::GenAlpha;
 use rayon::prelude::*;
+use timeint::GenAlpha;
+use timeint::second_order::{Levels, Tangent};
 
 use crate::ShellError;
 use crate::contact::{ContactParams, Pair, find_pairs, pair_response};
@@ -195,7 +196,7 @@ pub struct NewtonInfo {
     pub seconds: (f64, f64),
 }
 
-pub use protocol::state::{State, predict};
+pub use timeint::second_order::{State, predict};
 
 #[derive(Clone, Copy, Debug)]
 enum Time<'a> {
@@ -1782,17 +1783,8 @@ impl Shell {
                 let (u_eval, inertia) = match time {
                     Time::Static => (u.to_vec(), None),
                     Time::Dynamic { prev, dt, alpha } => {
-                        let ua: Vec<f64> = (0..u.len())
-                            .map(|i| prev.u[i] + alpha.alpha_f * (u[i] - prev.u[i]))
-                            .collect();
-                        let (a, v) = alpha.newmark(dt, &prev.u, &prev.v, &prev.a, u);
-                        let am: Vec<f64> = (0..u.len())
-                            .map(|i| prev.a[i] + alpha.alpha_m * (a[i] - prev.a[i]))
-                            .collect();
-                        let vf: Vec<f64> = (0..u.len())
-                            .map(|i| prev.v[i] + alpha.alpha_f * (v[i] - prev.v[i]))
-                            .collect();
-                        (ua, Some((am, vf, dt, alpha)))
+                        let lv = Levels::new(prev, u, dt, alpha);
+                        (lv.u_f, Some((lv.a_m, lv.v_f, Tangent::new(dt, alpha))))
                     }
                 };
                 let outcome = match self.assemble(&u_eval, loads, tangent, &mut r) {
@@ -1804,7 +1796,7 @@ impl Shell {
                 };
                 let norm = match outcome {
                     Ok(_) => {
-                        if let Some((am, vf, dt, alpha)) = &inertia {
+                        if let Some((am, vf, t)) = &inertia {
                             let mut m = vec![0.0; n];
                             // M (a + c v): tied nodes carry the same value, so compress suffices.
                             let acc: Vec<f64> = (0..am.len())
@@ -1815,10 +1807,8 @@ impl Shell {
                                 *ri += mi;
                             }
                             if tangent {
-                                let (b, g) = (alpha.beta, alpha.gamma);
-                                let cm = alpha.alpha_m / (b * dt * dt)
-                                    + self.damping * alpha.alpha_f * g / (b * dt);
-                                let kf = alpha.alpha_f;
+                                let cm = t.mass + self.damping * t.velocity;
+                                let kf = t.stiffness;
                                 let mv = self.mass.values();
                                 for (kv, m) in self.k.values_mut().iter_mut().zip(mv) {
                                     *kv = kf * *kv + cm * m;

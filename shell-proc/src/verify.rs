@@ -37,7 +37,7 @@ use crate::material::Material;
 use crate::shell::{
     Constraint, EdgeLoad, EdgeMoment, Loads, NewtonParams, Patch, PointLoad, Shell, State, predict,
 };
-use protocol::message::GenAlpha;
+use timeint::GenAlpha;
 
 /// Names of the checks, in ladder order.
 pub const CHECKS: &[&str] = &[

@@ -1,14 +1,12 @@
-//! Generalized-α (Chung–Hulbert) for small linear second-order systems
-//! M a + C v + K d = F, the time integrator of the verification models.
-//!
-//! With a_{n+αm} = (1−αm) aₙ + αm aₙ₊₁, v_{n+αf} = (1−αf) vₙ + αf vₙ₊₁, d_{n+αf} likewise, and
-//! the Newmark updates dₙ₊₁ = dₙ + Δt vₙ + Δt² ((½−β) aₙ + β aₙ₊₁), vₙ₊₁ = vₙ + Δt ((1−γ) aₙ +
-//! γ aₙ₊₁), the balance M a_{n+αm} + C v_{n+αf} + K d_{n+αf} = F_{n+αf} gives
-//! (αm M + αf γ Δt C + αf β Δt² K) aₙ₊₁ = F − M (1−αm) aₙ − C (vₙ + αf Δt (1−γ) aₙ)
-//! − K (dₙ + αf (Δt vₙ + Δt² (½−β) aₙ)).
+//! The verification models' linear second-order systems M a + C v + K d = F, stepped by the
+//! one generalized-α of [`timeint::second_order`]: the same predictor, levels and Newmark
+//! update as the wall and the leaflets, with the residual
+//! M a_{n+αm} + C v_{n+αf} + K d_{n+αf} − F_{n+αf} solved exactly (one Newton correction of a
+//! linear residual, with the tangent of [`Tangent`]).
 
 use nalgebra::{DMatrix, DVector};
 use protocol::GenAlpha;
+use timeint::second_order::{self as so, Levels, Tangent};
 
 /// State (d, v, a) of a linear system at one time level.
 #[derive(Clone, Debug, PartialEq)]
@@ -70,24 +68,30 @@ impl LinearGenAlpha {
     /// Solves one step for the force `f` at n+αf; the trial state holds the result.
     pub fn solve(&mut self, dt: f64, p: &GenAlpha, f: &DVector<f64>) {
         let key = dt * 1e3 + p.alpha_f;
+        let t = Tangent::new(dt, *p);
         if self.lhs.as_ref().is_none_or(|(k, _)| *k != key) {
-            let lhs = &self.m * p.alpha_m
-                + &self.c * (p.alpha_f * p.gamma * dt)
-                + &self.k * (p.alpha_f * p.beta * dt * dt);
+            let lhs = &self.m * t.mass + &self.c * t.velocity + &self.k * t.stiffness;
             self.lhs = Some((key, lhs.lu()));
         }
         let s = &self.state;
-        let rhs = f
-            - &self.m * ((1.0 - p.alpha_m) * &s.a)
-            - &self.c * (&s.v + (p.alpha_f * dt * (1.0 - p.gamma)) * &s.a)
-            - &self.k * (&s.d + p.alpha_f * (dt * &s.v + (dt * dt * (0.5 - p.beta)) * &s.a));
-        let a1 = self.lhs.as_ref().unwrap().1.solve(&rhs).expect("regular");
-        let d1 = &s.d + dt * &s.v + (dt * dt) * ((0.5 - p.beta) * &s.a + p.beta * &a1);
-        let v1 = &s.v + dt * ((1.0 - p.gamma) * &s.a + p.gamma * &a1);
+        let prev = so::State {
+            u: s.d.as_slice().to_vec(),
+            v: s.v.as_slice().to_vec(),
+            a: s.a.as_slice().to_vec(),
+        };
+        let mut next = so::predict(&prev, dt, *p);
+        let lv = Levels::new(&prev, &next.u, dt, *p);
+        let col = |x: &[f64]| DVector::from_column_slice(x);
+        let r = &self.m * col(&lv.a_m) + &self.c * col(&lv.v_f) + &self.k * col(&lv.u_f) - f;
+        let du = self.lhs.as_ref().unwrap().1.solve(&r).expect("regular");
+        for (u, d) in next.u.iter_mut().zip(du.iter()) {
+            *u -= d;
+        }
+        next.complete_step(&prev, dt, *p);
         self.trial = State {
-            d: d1,
-            v: v1,
-            a: a1,
+            d: col(&next.u),
+            v: col(&next.v),
+            a: col(&next.a),
         };
     }
 
@@ -145,85 +149,32 @@ impl LinearGenAlpha {
     }
 }
 
-/// Spectral radius of the generalized-α amplification matrix of the undamped oscillator
-/// ẍ + ω² x = 0 at Ω = ω Δt: the largest |eigenvalue| of the map (dₙ, Δt vₙ, Δt² aₙ) ↦ (dₙ₊₁, ..).
-pub fn spectral_radius(omega_dt: f64, p: &GenAlpha) -> f64 {
-    let mut sys = LinearGenAlpha::new(
-        DMatrix::from_element(1, 1, 1.0),
-        DMatrix::zeros(1, 1),
-        DMatrix::from_element(1, 1, omega_dt * omega_dt),
-        DVector::from_element(1, 1.0),
-        DVector::zeros(1),
-        &DVector::zeros(1),
-    );
-    let mut amp = nalgebra::Matrix3::zeros();
-    for j in 0..3 {
-        let mut e = [0.0; 3];
-        e[j] = 1.0;
-        sys.state = State {
-            d: DVector::from_element(1, e[0]),
-            v: DVector::from_element(1, e[1]),
-            a: DVector::from_element(1, e[2]),
-        };
-        sys.solve(1.0, p, &DVector::zeros(1));
-        amp[(0, j)] = sys.trial.d[0];
-        amp[(1, j)] = sys.trial.v[0];
-        amp[(2, j)] = sys.trial.a[0];
-    }
-    amp.complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// With the parameters of DESIGN.md §3 (αm of Jansen–Whiting–Hulbert, shared by every
-    /// process), a second-order system has, as Ω = ωΔt → ∞, the eigenvalue −ρ∞ (from
-    /// d_{n+αf} → 0) and a double eigenvalue (δ − 1)/(δ + 1), δ = αm − αf, of the velocity–
-    /// acceleration recurrence, so its spectral radius tends to (1 + 3ρ∞)/(3 + ρ∞), not ρ∞
-    /// (Chung–Hulbert's αm = (2 − ρ∞)/(1 + ρ∞) would give ρ∞).
+    /// A two-mass system: after a step the balance at the levels holds to round-off, and the
+    /// undamped energy is conserved at ρ∞ = 1.
     #[test]
-    fn spectral_radius_high_frequency_limit() {
-        for rho in [0.0, 0.5, 0.8, 1.0] {
-            let p = GenAlpha::from_rho_inf(rho);
-            let r = spectral_radius(1e5, &p);
-            let limit = (1.0 + 3.0 * rho) / (3.0 + rho);
-            assert!((r - limit).abs() < 1e-3, "ρ∞ = {rho}: {r} against {limit}");
-            // Low frequencies are not damped (second-order accuracy).
-            assert!((spectral_radius(1e-3, &p) - 1.0).abs() < 1e-6);
+    fn balance_holds_and_energy_is_conserved() {
+        let m = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 1.0]);
+        let k = DMatrix::from_row_slice(2, 2, &[3.0, -1.0, -1.0, 1.0]);
+        let c = DMatrix::zeros(2, 2);
+        let (d0, v0) = (
+            DVector::from_vec(vec![0.1, -0.2]),
+            DVector::from_vec(vec![0.0, 0.3]),
+        );
+        let mut s =
+            LinearGenAlpha::new(m.clone(), c.clone(), k.clone(), d0, v0, &DVector::zeros(2));
+        let p = GenAlpha::from_rho_inf(1.0);
+        let e0 = s.energy();
+        for _ in 0..500 {
+            s.solve(0.2, &p, &DVector::zeros(2));
+            let am = (1.0 - p.alpha_m) * &s.state.a + p.alpha_m * &s.trial.a;
+            let r = &m * am + &k * s.d_alpha(&p);
+            assert!(r.norm() < 1e-12, "{r}");
+            s.accept();
         }
-        // Chung–Hulbert's own αm does reach ρ∞.
-        let rho: f64 = 0.5;
-        let mut p = GenAlpha::from_rho_inf(rho);
-        p.alpha_m = (2.0 - rho) / (1.0 + rho);
-        p.gamma = 0.5 + p.alpha_m - p.alpha_f;
-        p.beta = 0.25 * (1.0 + p.alpha_m - p.alpha_f).powi(2);
-        assert!((spectral_radius(1e5, &p) - rho).abs() < 1e-3);
-    }
-
-    #[test]
-    fn oscillator_is_second_order() {
-        // ẍ + x = 0, x(0) = 1: error at t = 1 against cos(1) falls by 4 per halving.
-        let err = |n: usize| {
-            let p = GenAlpha::from_rho_inf(0.5);
-            let mut s = LinearGenAlpha::new(
-                DMatrix::identity(1, 1),
-                DMatrix::zeros(1, 1),
-                DMatrix::identity(1, 1),
-                DVector::from_element(1, 1.0),
-                DVector::zeros(1),
-                &DVector::zeros(1),
-            );
-            for _ in 0..n {
-                s.solve(1.0 / n as f64, &p, &DVector::zeros(1));
-                s.accept();
-            }
-            (s.state.d[0] - 1f64.cos()).abs()
-        };
-        let rate = (err(64) / err(128)).log2();
-        assert!((rate - 2.0).abs() < 0.05, "rate {rate}");
+        assert!(((s.energy() - e0) / e0).abs() < 1e-12);
     }
 }

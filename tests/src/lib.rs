@@ -1,7 +1,7 @@
 //! Helpers for the cross-process tests: where the binaries and cases are, temporary output
 //! directories, and process inspection.
 //!
-//! The binaries (`valsalva`, `fluid-proc`, `artery-proc`, `shell-proc`) are built by
+//! The binaries (`valsalva`, `valsalva-stub`, `fluid-proc`, `artery-proc`, `shell-proc`) are built by
 //! `cargo test --workspace` before any test runs (each of their packages has integration tests);
 //! they sit next to the `deps/` directory of the test executables.
 #![deny(missing_docs)]
@@ -18,7 +18,13 @@ pub fn bin_dir() -> PathBuf {
         .and_then(Path::parent)
         .expect("target/<profile>/deps/..")
         .to_path_buf();
-    for b in ["valsalva", "fluid-proc", "artery-proc", "shell-proc"] {
+    for b in [
+        "valsalva",
+        "valsalva-stub",
+        "fluid-proc",
+        "artery-proc",
+        "shell-proc",
+    ] {
         assert!(
             dir.join(b).is_file(),
             "{} is missing: run `cargo test --workspace`",

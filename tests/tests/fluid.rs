@@ -26,15 +26,14 @@ fn library_run() -> (fluid_proc::solver::FluidSolver, f64) {
     let inlet = s.add_traction("inlet", 0.0, 0.0).unwrap();
     let outlet = s.add_traction("outlet", 0.0, 0.5).unwrap();
     s.set_resistance(outlet, 0.0, r);
-    let ga = protocol::message::GenAlpha::from_rho_inf(0.5);
+    let ga = timeint::GenAlpha::from_rho_inf(0.5);
     let dt = 0.005;
     let mut q_prev = 0.0;
     let mut q_lib = 0.0;
     for n in 0..100 {
         let t = (n as f64 + ga.alpha_f) * dt;
         s.set_pressure(inlet, p_in * (t / 0.02).min(1.0));
-        s.step(dt, (ga.alpha_m, ga.alpha_f, ga.gamma), &Default::default())
-            .unwrap();
+        s.step(dt, ga, &Default::default()).unwrap();
         // The coupled run reports the flow at n + αf (linear in the coefficients).
         let q_next = s.flow_rate("outlet").unwrap();
         q_lib = q_prev + ga.alpha_f * (q_next - q_prev);

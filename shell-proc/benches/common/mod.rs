@@ -2,10 +2,10 @@
 //! iteration in it.
 
 use criterion::{BenchmarkId, Criterion};
-use protocol::message::GenAlpha;
 use shell_proc::shell::{Loads, Shell, State, predict};
 use shell_proc::valve::aortic_pressure;
 use shell_proc::verify::Closure;
+use timeint::GenAlpha;
 
 /// The closed state of `shell` from `target/<cache>`, or from `close` (then cached).
 pub fn closed_state(shell: &Shell, cache: &str, close: impl FnOnce() -> Closure) -> State {
@@ -14,7 +14,8 @@ pub fn closed_state(shell: &Shell, cache: &str, close: impl FnOnce() -> Closure)
         .join(cache);
     if let Some(s) = std::fs::read(&path)
         .ok()
-        .and_then(|b| State::decode(&b, 3 * shell.num_nodes(), "cached valve").ok())
+        .and_then(|b| protocol::message::decode::<State>(&b).ok())
+        .filter(|s| s.check_len(3 * shell.num_nodes(), "cached valve").is_ok())
     {
         return s;
     }
@@ -23,7 +24,7 @@ pub fn closed_state(shell: &Shell, cache: &str, close: impl FnOnce() -> Closure)
         "closed state: CA {:.4} cm² (pair count {:.4}), {} steps, {:.2} Newton/step, {:.1} s",
         closed.ca_surface, closed.ca, closed.steps, closed.newton_per_step, closed.seconds
     );
-    let _ = std::fs::write(&path, closed.state.encode());
+    let _ = std::fs::write(&path, protocol::message::encode(&closed.state));
     closed.state
 }
 
