@@ -264,6 +264,9 @@ fn bench_ipc(n: usize, rounds: usize) -> Result<Vec<f64>, String> {
         let _ = child.wait();
         r?
     };
+    // Our ports, services and node first: iceoryx2 removes their files as they drop, and
+    // finding them already purged it warns ("The static storage was already removed").
+    drop(ep);
     protocol::ipc::purge_run(&run, &root);
     Ok(times)
 }
@@ -347,6 +350,7 @@ fn bench_ipc_raw(n: usize, rounds: usize) -> Result<Vec<f64>, String> {
         }
         times
     };
+    drop(ep);
     protocol::ipc::purge_run(&run, &root);
     Ok(times)
 }

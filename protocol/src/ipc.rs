@@ -17,6 +17,7 @@ use std::collections::HashMap;
 use std::mem::MaybeUninit;
 use std::path::{Path as StdPath, PathBuf};
 use std::rc::Rc;
+use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
@@ -28,6 +29,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2_log::Log;
 
 use crate::message::{FieldId, FieldSpec};
 use crate::transport::{Endpoint, FieldHeader, FieldViews, TransportError};
@@ -76,11 +78,68 @@ impl Default for IpcOptions {
     }
 }
 
+/// The environment variable that sets how much of iceoryx2's own log is shown.
+pub const LOG_ENV: &str = "VALSALVA_LOG";
+
+/// Writes iceoryx2's log messages to stderr as `iceoryx2: <level>: <message>`.
+struct IoxLogger;
+
+impl Log for IoxLogger {
+    fn log(&self, level: LogLevel, origin: std::fmt::Arguments<'_>, msg: std::fmt::Arguments<'_>) {
+        let tag = match level {
+            LogLevel::Trace => "trace",
+            LogLevel::Debug => "debug",
+            LogLevel::Info => "info",
+            LogLevel::Warn => "warning",
+            LogLevel::Error => "error",
+            LogLevel::Fatal => "fatal",
+        };
+        // The origin is often the Debug form of a whole object (~1 kB): only when debugging.
+        if iceoryx2_log::get_log_level() <= LogLevel::Debug as u8 {
+            eprintln!("iceoryx2: {tag}: {msg} (in {origin})");
+        } else {
+            eprintln!("iceoryx2: {tag}: {msg}");
+        }
+    }
+}
+
+/// Routes iceoryx2's log through [`IoxLogger`] at the level of [`LOG_ENV`]: `VALSALVA_LOG=LEVEL`
+/// or `VALSALVA_LOG=...,iceoryx2=LEVEL,...` with LEVEL one of trace, debug, info, warn, error
+/// (the default), off (only the message of an iceoryx2 panic). Without it, iceoryx2's own
+/// `IOX2_LOG_LEVEL` is honoured. Once per process, before iceoryx2 logs anything (a logger set
+/// later is refused); [`run_config`], the way into iceoryx2 of every process, calls it.
+pub fn init_logging() {
+    static ONCE: Once = Once::new();
+    static LOGGER: IoxLogger = IoxLogger;
+    ONCE.call_once(|| {
+        let _ = set_logger(&LOGGER);
+        let Ok(spec) = std::env::var(LOG_ENV) else {
+            set_log_level_from_env_or(LogLevel::Error);
+            return;
+        };
+        let spec = spec.to_ascii_lowercase();
+        let word = spec
+            .split(',')
+            .find_map(|d| d.trim().strip_prefix("iceoryx2="))
+            .or_else(|| spec.split(',').map(str::trim).find(|d| !d.contains('=')))
+            .unwrap_or("");
+        set_log_level(match word {
+            "trace" => LogLevel::Trace,
+            "debug" => LogLevel::Debug,
+            "info" => LogLevel::Info,
+            "warn" | "warning" => LogLevel::Warn,
+            "off" | "fatal" => LogLevel::Fatal,
+            _ => LogLevel::Error,
+        });
+    });
+}
+
 /// The iceoryx2 configuration of a run: prefix `vs_<run>_`, root path `<root>/<run>/`.
 ///
 /// # Errors
 /// [`TransportError::Setup`] if the run id or root are not valid file names.
 pub fn run_config(run_id: &str, root: &StdPath) -> Result<Config, TransportError> {
+    init_logging();
     let setup = |d: String| TransportError::Setup {
         what: format!("iceoryx2 configuration of run `{run_id}`"),
         detail: d,
@@ -152,15 +211,27 @@ pub fn leftovers(run_id: &str, root: &StdPath) -> Vec<PathBuf> {
 
 /// Removes every resource of a run: the stale resources of its dead nodes, its /dev/shm
 /// segments (including the global management segment iceoryx2 never removes) and its root
-/// directory. Call it when no process of the run is alive any more.
-pub fn purge_run(run_id: &str, root: &StdPath) {
+/// directory. Call it when no process of the run is alive any more and this process has
+/// dropped its own [`IpcEndpoint`]s and [`IpcNode`]: iceoryx2 removes the files of its live
+/// ports, services and nodes itself as they drop (and warns for each one already gone).
+/// While a node of the run is alive (this process's included) it only cleans up after dead
+/// nodes, removes no file and returns false.
+pub fn purge_run(run_id: &str, root: &StdPath) -> bool {
     if let Ok(cfg) = run_config(run_id, root) {
+        let mut alive = false;
         let _ = Node::<Svc>::list(&cfg, |state| {
-            if let NodeState::Dead(v) = state {
-                let _ = v.try_remove_stale_resources();
+            match state {
+                NodeState::Alive(_) => alive = true,
+                NodeState::Dead(v) => {
+                    let _ = v.try_remove_stale_resources();
+                }
+                _ => {}
             }
             CallbackProgression::Continue
         });
+        if alive {
+            return false;
+        }
     }
     for p in leftovers(run_id, root) {
         if p.starts_with("/dev/shm") {
@@ -168,6 +239,7 @@ pub fn purge_run(run_id: &str, root: &StdPath) {
         }
     }
     let _ = std::fs::remove_dir_all(run_root(run_id, root));
+    true
 }
 
 /// A node of a run, shared by all the links of one process.
