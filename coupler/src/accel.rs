@@ -20,6 +20,7 @@ use std::collections::VecDeque;
 use std::ops::Range;
 
 use crate::case::{Acceleration as Params, Method};
+use crate::fields::Field;
 
 /// One acceleration group.
 pub trait Accelerator {
@@ -30,6 +31,64 @@ pub trait Accelerator {
     /// Columns in use (IQN-ILS), for reports.
     fn columns(&self) -> usize {
         0
+    }
+}
+
+/// One acceleration group of the case: its fields' values packed, in order, into one vector.
+pub(crate) struct Group {
+    /// The member fields.
+    pub fields: Vec<usize>,
+    acc: Box<dyn Accelerator>,
+    x: Vec<f64>,
+    xt: Vec<f64>,
+}
+
+impl Group {
+    /// The group of `p` over the fields `members` (their lengths known).
+    pub fn new(p: &Params, members: Vec<usize>, fields: &[Field]) -> Self {
+        let mut segments = Vec::new();
+        let mut off = 0;
+        for &f in &members {
+            segments.push(off..off + fields[f].len);
+            off += fields[f].len;
+        }
+        Self {
+            fields: members,
+            acc: build(p, segments),
+            x: vec![0.0; off],
+            xt: vec![0.0; off],
+        }
+    }
+
+    /// After coupling iteration `k`: packs (x, x̃) of the members; if the window is `done`,
+    /// records x as what the consumers used and sends x̃ on, else sends xᵏ⁺¹ = A(x, x̃).
+    pub fn iterate(&mut self, fields: &mut [Field], k: u32, done: bool) {
+        let mut off = 0;
+        for &f in &self.fields {
+            let fl = &fields[f];
+            self.x[off..off + fl.len].copy_from_slice(&fl.value);
+            self.xt[off..off + fl.len].copy_from_slice(&fl.raw);
+            off += fl.len;
+        }
+        if done {
+            let mut off = 0;
+            for &f in &self.fields {
+                let len = fields[f].len;
+                fields[f].consumed.copy_from_slice(&self.x[off..off + len]);
+                off += len;
+            }
+            self.acc.converged(&self.x, &self.xt);
+            self.x.copy_from_slice(&self.xt);
+        } else {
+            self.acc.update(&mut self.x, &self.xt, k == 1);
+        }
+        let mut off = 0;
+        for &f in &self.fields {
+            let len = fields[f].len;
+            fields[f].value.copy_from_slice(&self.x[off..off + len]);
+            fields[f].version += 1;
+            off += len;
+        }
     }
 }
 

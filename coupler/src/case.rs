@@ -11,8 +11,8 @@
 //!
 //! [[participant]]
 //! name = "fluid"
-//! role = "fluid"             # fluid | artery | shell: which program runs it (<role>-proc)
-//! kind = "tube1d-fluid"      # "solver" (the physics) or a stub kind
+//! role = "fluid"             # fluid | artery | shell
+//! kind = "tube1d-fluid"      # "solver" (runs <role>-proc) or a stub kind (runs valsalva-stub)
 //! reads = ["area"]
 //! writes = ["pressure"]
 //! [participant.params]       # handed to the participant as it is
@@ -20,9 +20,10 @@
 //! [coupling]
 //! scheme = "serial"          # serial (Gauss–Seidel, in `order`) | parallel (Jacobi)
 //! max_iterations = 40
+//! on_max_iterations = "fail" # fail (default) | continue (accept, listed in summary.json)
 //! [[coupling.convergence]]
 //! field = "pressure"
-//! relative = 1e-5
+//! relative = 1e-5            # and/or absolute, residual_relative (to the first iteration)
 //! [[coupling.acceleration]]
 //! fields = ["area"]
 //! method = "iqn-ils"         # constant | aitken | iqn-ils
@@ -200,7 +201,9 @@ pub struct Coupling {
     /// Coupling iterations per step at least.
     #[serde(default = "one_u32")]
     pub min_iterations: u32,
-    /// What to do when `max_iterations` is reached: continue (default) or fail.
+    /// What to do when `max_iterations` is reached without convergence: fail (default: the
+    /// error names the step, the field and its residual history) or continue (the step is
+    /// accepted, and summary.json lists it).
     #[serde(default)]
     pub on_max_iterations: OnMax,
     /// Convergence measures; the step converges when all hold.
@@ -239,26 +242,35 @@ pub enum Scheme {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OnMax {
-    /// Accept the step anyway (counted in the summary).
-    #[default]
-    Continue,
     /// End the run with an error.
+    #[default]
     Fail,
+    /// Accept the step anyway (listed in the summary).
+    Continue,
 }
 
-/// `[[coupling.convergence]]`: ‖x̃ᵏ − xᵏ‖₂ ≤ relative ‖x̃ᵏ‖₂ + absolute, x̃ the new output and x
-/// what was sent before it (the accelerated value, or the previous output).
+/// `[[coupling.convergence]]`: a field's convergence measure (preCICE's relative, absolute and
+/// residual-relative measures, summed into one limit). With x̃ᵏ the new output and xᵏ what was
+/// sent before it (the accelerated value, or the previous output), iteration k of a window
+/// converges for this field when
+///
+/// ‖x̃ᵏ − xᵏ‖₂ ≤ relative ‖x̃ᵏ‖₂ + absolute + residual_relative ‖x̃¹ − x¹‖₂,
+///
+/// the last term relative to the change of the window's first iteration.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Convergence {
     /// The field.
     pub field: String,
-    /// Relative limit.
+    /// Limit relative to the field's norm.
     #[serde(default)]
     pub relative: f64,
     /// Absolute limit.
     #[serde(default)]
     pub absolute: f64,
+    /// Limit relative to the change of the window's first coupling iteration.
+    #[serde(default)]
+    pub residual_relative: f64,
 }
 
 /// `[[coupling.acceleration]]`.
@@ -752,10 +764,11 @@ impl Case {
                     format!("no field `{}`", cv.field),
                 ));
             }
-            if !(cv.relative >= 0.0 && cv.absolute >= 0.0 && cv.relative + cv.absolute > 0.0) {
+            let limits = [cv.relative, cv.absolute, cv.residual_relative];
+            if !(limits.iter().all(|l| *l >= 0.0) && limits.iter().sum::<f64>() > 0.0) {
                 return Err(self.err(
                     format!("coupling.convergence[{k}]"),
-                    "give a positive relative and/or absolute limit",
+                    "give a positive relative, absolute or residual_relative limit (none negative)",
                 ));
             }
         }

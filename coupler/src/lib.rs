@@ -9,15 +9,28 @@
 //! |---|---|
 //! | [`case`] | the case file: schema and up-front validation |
 //! | [`check`] | `valsalva check`: each physics participant validates its parameters |
-//! | [`supervisor`] | starting, watching and stopping participants |
-//! | [`run`] | the time loop, coupling iterations, multiplier update |
+//! | [`supervisor`] | starting, watching and stopping participant processes |
+//! | [`run`] | the driver: start, set up, step the windows, record, stop |
+//! | `peers` | the links to the participants: messages, timeouts, liveness |
+//! | `handshake` | handshake, configuration, field lengths, channels, initial outputs |
+//! | `fields` | the interface fields and their exchange, headers checked |
+//! | `scheme` | one window: serial or parallel coupling iterations, acceptance |
+//! | `convergence` | convergence measures per field (relative, absolute, residual-relative) |
 //! | [`accel`] | constant relaxation, Aitken, IQN-ILS |
+//! | `multiplier` | the semi-implicit update of the fluid–structure multiplier |
+//! | [`signals`], `progress` | stop signals; the progress display |
 //! | [`output`] | `interface.h5` and `summary.json` |
 //! | [`verify`] | the verification ladder (`valsalva verify`) |
 //! | [`bench`] | transport benchmarks (`valsalva bench transport`) |
 //!
-//! The coupler depends on `protocol` (and on `stubs` only to validate stub parameters before
-//! any process starts); it never links a physics solver.
+//! Checkpoint and restart of a run (the coupler asking every participant to write or read its
+//! state, `Down::WriteCheckpoint`/`ReadCheckpoint`, and its own state beside them) is not
+//! there yet; it will be a module of its own beside the driver.
+//!
+//! The coupler depends on `protocol` and `timeint`, and on `stubs` to validate stub
+//! parameters before any process starts and for the closed-form references of its
+//! verification (the spring chain's modal solution, the tube's and the two masses' data); it
+//! never links a physics solver. Its verification runs stub participants, not the physics.
 //!
 //! ## Example
 //! ```no_run
@@ -36,9 +49,17 @@ pub mod accel;
 pub mod bench;
 pub mod case;
 pub mod check;
+mod convergence;
 pub mod error;
+mod fields;
+mod handshake;
+mod multiplier;
 pub mod output;
+mod peers;
+mod progress;
 pub mod run;
+mod scheme;
+pub mod signals;
 pub mod supervisor;
 pub mod verify;
 

@@ -198,8 +198,12 @@ pub struct Summary {
     pub mean_iterations: f64,
     /// Largest coupling iterations in a step.
     pub max_iterations: u32,
-    /// Steps accepted without convergence.
+    /// What the case does at the iteration limit: "fail" (default) or "continue".
+    pub on_max_iterations: String,
+    /// Steps accepted without convergence (`on_max_iterations = "continue"`).
     pub unconverged_steps: u64,
+    /// Their indices.
+    pub unconverged: Vec<u64>,
     /// Per step.
     pub step_records: Vec<StepRecord>,
     /// Per participant.

@@ -482,7 +482,7 @@ fn tube(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     dn.output.history = false;
     let diverged = match s.run(&dn, "elastic-tube-1d-dn") {
         Ok(sum) => sum.unconverged_steps > 0,
-        Err((e, _)) => e.contains("diverged"),
+        Err((e, _)) => e.contains("diverged") || e.contains("did not converge"),
     };
     rows.push(Row::new(
         "elastic-tube-1d",
@@ -508,6 +508,8 @@ fn tube(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         let mut ait = case.clone();
         ait.coupling.acceleration[0].method = Method::Aitken;
         ait.coupling.max_iterations = 500;
+        // A window at the cap is accepted (as preCICE's reference run did) and counted.
+        ait.coupling.on_max_iterations = crate::case::OnMax::Continue;
         ait.output.history = false;
         let sum = ok(s.run(&ait, "elastic-tube-1d-aitken"))?;
         rows.push(Row::at_most(

@@ -251,7 +251,7 @@ fn drive<E: Endpoint>(
                 *stage = format!("step {step} iteration {iteration} (solve)");
                 let t0 = Instant::now();
                 for id in &fresh {
-                    d.ep.receive(*id)?;
+                    d.ep.receive(*id)?.expect(*id, step, iteration)?;
                 }
                 d.timings.exchange += t0.elapsed().as_secs_f64();
                 write_outputs(

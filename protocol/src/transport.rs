@@ -43,6 +43,25 @@ pub struct FieldHeader {
 }
 
 impl FieldHeader {
+    /// Checks that this sample is of channel `field`, `step` and coupling `iteration`: a
+    /// reader refuses a sample from another iteration.
+    ///
+    /// # Errors
+    /// [`TransportError::Header`] naming both headers.
+    pub fn expect(&self, field: FieldId, step: u64, iteration: u32) -> Result<(), TransportError> {
+        if self.field == field && self.step == step && self.iteration == iteration {
+            return Ok(());
+        }
+        Err(TransportError::Header {
+            field,
+            got: format!(
+                "channel {} step {} iteration {}",
+                self.field, self.step, self.iteration
+            ),
+            expected: format!("channel {field} step {step} iteration {iteration}"),
+        })
+    }
+
     /// A header for field `field` at `step`, `iteration`, `level`, `time`.
     pub fn new(field: FieldId, step: u64, iteration: u32, level: TimeLevel, time: f64) -> Self {
         Self {
@@ -99,6 +118,16 @@ pub enum TransportError {
         len: usize,
         /// The capacity.
         cap: usize,
+    },
+    /// A field sample from another step or coupling iteration than the one expected.
+    #[error("field channel {field} holds a sample of {got}, expected {expected}")]
+    Header {
+        /// The channel read.
+        field: FieldId,
+        /// The sample's header.
+        got: String,
+        /// What the reader expected.
+        expected: String,
     },
     /// A control message could not be decoded.
     #[error("undecodable control message: {0}")]

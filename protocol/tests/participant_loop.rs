@@ -274,3 +274,36 @@ fn a_handshake_of_another_version_or_run_is_refused() {
         assert!(h.join().unwrap().is_err());
     }
 }
+
+#[test]
+fn an_input_from_another_iteration_is_refused_with_both_headers() {
+    let (mut c, h) = start();
+    let info = setup(&mut c);
+    assert_eq!(call(&mut c, &Down::BeginStep(info)), Up::Predicted);
+    // The sample says iteration 2; the coupler asks for iteration 1.
+    c.write_field(
+        0,
+        FieldHeader::new(0, 0, 2, protocol::message::TimeLevel::AlphaF, 0.0),
+        &mut |x| x[0] = 0.5,
+    )
+    .unwrap();
+    match call(
+        &mut c,
+        &Down::Iterate {
+            step: 0,
+            iteration: 1,
+            fresh: vec![0],
+        },
+    ) {
+        Up::Error { stage, message } => {
+            assert_eq!(stage, "step 0 iteration 1 (solve)");
+            assert!(
+                message.contains("channel 0 step 0 iteration 2")
+                    && message.contains("expected channel 0 step 0 iteration 1"),
+                "{message}"
+            );
+        }
+        u => panic!("{u:?}"),
+    }
+    assert!(h.join().unwrap().is_err());
+}

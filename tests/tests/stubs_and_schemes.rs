@@ -161,3 +161,53 @@ fn parallel_scheme_conserves_the_chain_energy() {
     assert!(drift < 1e-10, "{drift}");
     assert_eq!(s["unconverged_steps"].as_u64(), Some(0));
 }
+
+/// A window that reaches the iteration limit ends the run by default, naming the step and the
+/// residual history of each field that did not converge (exit code 1, the summary says why);
+/// with `on_max_iterations = "continue"` the windows are accepted and listed in summary.json.
+#[test]
+fn an_unconverged_window_fails_by_default_and_is_listed_when_accepted() {
+    let dir = scratch("unconverged");
+    let text = std::fs::read_to_string(verify_cases().join("spring-chain.toml")).unwrap();
+    let text = text
+        .replace("max_iterations = 30", "max_iterations = 2")
+        .replace("steps = 1000", "steps = 5");
+    let case = dir.join("fail.toml");
+    std::fs::write(&case, &text).unwrap();
+    let out = dir.join("fail");
+    let o = valsalva()
+        .arg("run")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("did not converge in 2 iterations at step 0")
+            && err.contains("field `x_interface`")
+            && err.contains(" → "),
+        "{err}"
+    );
+    let s = summary(&out);
+    assert!(s["status"].as_str().unwrap().contains("did not converge"));
+    assert_eq!(s["on_max_iterations"], "fail");
+
+    let case = dir.join("continue.toml");
+    std::fs::write(
+        &case,
+        text.replace(
+            "max_iterations = 2",
+            "max_iterations = 2\non_max_iterations = \"continue\"",
+        ),
+    )
+    .unwrap();
+    let out = dir.join("continue");
+    run(&case, &out);
+    let s = summary(&out);
+    assert_eq!(s["on_max_iterations"], "continue");
+    assert_eq!(s["unconverged_steps"].as_u64(), Some(5));
+    assert_eq!(s["unconverged"], serde_json::json!([0, 1, 2, 3, 4]));
+}

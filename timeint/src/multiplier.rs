@@ -33,7 +33,7 @@ pub struct UpdateInfo {
 /// # Panics
 /// If the lengths differ or are not multiples of `dim`.
 pub fn normal_mismatch(uf: &[f64], us: &[f64], normal: Option<&[f64]>, dim: usize) -> Vec<f64> {
-    assert!(dim > 0 && uf.len() == us.len() && uf.len() % dim == 0);
+    assert!(dim > 0 && uf.len() == us.len() && uf.len().is_multiple_of(dim));
     if let Some(n) = normal {
         assert_eq!(n.len(), uf.len(), "one normal per velocity");
     }

@@ -104,14 +104,13 @@ impl Levels {
 
     /// The same into `self`'s buffers.
     pub fn update(&mut self, prev: &State, u: &[f64], dt: f64, alpha: GenAlpha) {
-        let n = u.len();
         for x in [&mut self.u_f, &mut self.v_f, &mut self.a_m] {
-            x.resize(n, 0.0);
+            x.resize(u.len(), 0.0);
         }
         let (am, af) = (alpha.alpha_m, alpha.alpha_f);
-        for i in 0..n {
-            let (a1, v1) = newmark(dt, alpha, prev.u[i], prev.v[i], prev.a[i], u[i]);
-            self.u_f[i] = prev.u[i] + af * (u[i] - prev.u[i]);
+        for (i, &ui) in u.iter().enumerate() {
+            let (a1, v1) = newmark(dt, alpha, prev.u[i], prev.v[i], prev.a[i], ui);
+            self.u_f[i] = prev.u[i] + af * (ui - prev.u[i]);
             self.v_f[i] = prev.v[i] + af * (v1 - prev.v[i]);
             self.a_m[i] = prev.a[i] + am * (a1 - prev.a[i]);
         }

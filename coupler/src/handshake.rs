@@ -1,0 +1,215 @@
+//! Start-up of a run: connection, handshake (protocol version, run id, names), the
+//! participants' configuration, the negotiation of field lengths (the producer decides, a
+//! consumer that declares one must agree; the multiplier has one value per constraint point),
+//! the field channels, and the initial outputs.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use protocol::message::{Down, FieldId, FieldSpec, PROTOCOL_VERSION, Up};
+
+use crate::CouplerError;
+use crate::case::Producer;
+use crate::fields;
+use crate::run::{Engine, configure};
+
+impl Engine<'_> {
+    /// Handshake, configuration, field channels, initial outputs.
+    ///
+    /// # Errors
+    /// A participant that does not connect or answer in time, speaks another protocol, or
+    /// declares interfaces that do not fit.
+    pub(crate) fn setup(&mut self, run_id: &str, startup: Duration) -> Result<(), CouplerError> {
+        let case = self.case;
+        for i in 0..self.peers.len() {
+            let t0 = Instant::now();
+            self.peers.list[i].stage = "start-up (connecting)".into();
+            while !self.peers.list[i].ep.connected() {
+                self.peers.watch()?;
+                if t0.elapsed() > startup {
+                    let what = format!("did not connect within {:.1} s", startup.as_secs_f64());
+                    return Err(self.peers.error(i, what));
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+        // Handshake, repeated until answered: a message sent in the instant a subscriber
+        // connects can be lost, and the first one is the only one at risk.
+        for i in 0..self.peers.len() {
+            let t0 = Instant::now();
+            let name = self.peers.list[i].name.clone();
+            let hello = loop {
+                let msg = Down::Handshake {
+                    version: PROTOCOL_VERSION,
+                    run_id: run_id.into(),
+                    participant: name.clone(),
+                };
+                self.peers.send(i, &msg, "handshake".into())?;
+                if let Some(up) = self.peers.poll_reply(i, Duration::from_millis(200))? {
+                    break up;
+                }
+                if t0.elapsed() > startup {
+                    let what = format!(
+                        "did not answer the handshake within {:.1} s",
+                        startup.as_secs_f64()
+                    );
+                    return Err(self.peers.error(i, what));
+                }
+            };
+            match hello {
+                Up::Hello {
+                    version,
+                    run_id: rid,
+                    participant,
+                    pid,
+                } => {
+                    if version != PROTOCOL_VERSION {
+                        return Err(CouplerError::Handshake {
+                            participant: self.peers.list[i].name.clone(),
+                            detail: format!(
+                                "speaks protocol version {version}, the coupler {PROTOCOL_VERSION}"
+                            ),
+                        });
+                    }
+                    if rid != run_id || participant != self.peers.list[i].name {
+                        return Err(CouplerError::Handshake {
+                            participant: self.peers.list[i].name.clone(),
+                            detail: format!("answered as run `{rid}` participant `{participant}`"),
+                        });
+                    }
+                    self.peers.list[i].summary.pid = Some(pid);
+                }
+                u => return Err(self.peers.unexpected(i, &u, "Hello")),
+            }
+        }
+        // Configuration.
+        let alpha = self.alpha();
+        let steps = case.time.n_steps();
+        for i in 0..self.peers.len() {
+            let cfg = configure(case, i, &self.out_dir, alpha, steps);
+            self.peers
+                .send(i, &Down::Configure(cfg), "configure".into())?;
+        }
+        let mut declared: Vec<BTreeMap<String, Option<usize>>> = Vec::new();
+        for i in 0..self.peers.len() {
+            match self.peers.wait(i)? {
+                Up::Configured { fields } => {
+                    declared.push(fields.into_iter().map(|f| (f.name, f.len)).collect())
+                }
+                u => return Err(self.peers.unexpected(i, &u, "Configured")),
+            }
+        }
+        // Field lengths: the producer decides; consumers that care must agree.
+        for f in 0..self.fields.len() {
+            let name = self.fields[f].name.clone();
+            let len = match self.fields[f].producer {
+                Producer::Participant(p) => {
+                    declared[p].get(&name).copied().flatten().ok_or_else(|| {
+                        CouplerError::Interface(format!(
+                            "`{}` declared no length for its output `{name}`",
+                            self.peers.list[p].name
+                        ))
+                    })?
+                }
+                Producer::Coupler => {
+                    let m = case.multiplier.as_ref().expect("multiplier field");
+                    let uf = self
+                        .fields
+                        .iter()
+                        .position(|x| x.name == m.fluid_velocity)
+                        .expect("validated");
+                    let uf_p = match self.fields[uf].producer {
+                        Producer::Participant(p) => p,
+                        Producer::Coupler => unreachable!(),
+                    };
+                    let l = declared[uf_p]
+                        .get(&m.fluid_velocity)
+                        .copied()
+                        .flatten()
+                        .unwrap_or(0);
+                    if l % m.dim != 0 {
+                        return Err(CouplerError::Interface(format!(
+                            "`{}` has {l} values, not a multiple of dim = {}",
+                            m.fluid_velocity, m.dim
+                        )));
+                    }
+                    l / m.dim
+                }
+            };
+            for &c in &self.fields[f].consumers {
+                if let Some(Some(l)) = declared[c].get(&name)
+                    && *l != len
+                {
+                    return Err(CouplerError::Interface(format!(
+                        "field `{name}`: its producer writes {len} values, `{}` reads {l}",
+                        self.peers.list[c].name
+                    )));
+                }
+            }
+            self.fields[f].allocate(len);
+        }
+        if let Some(m) = &case.multiplier {
+            let lf = fields::index(&self.fields, &m.fluid_velocity).map(|f| self.fields[f].len);
+            for other in [Some(&m.structure_velocity), m.normal.as_ref()]
+                .into_iter()
+                .flatten()
+            {
+                let l = fields::index(&self.fields, other).map(|f| self.fields[f].len);
+                if l != lf {
+                    return Err(CouplerError::Interface(format!(
+                        "multiplier: `{other}` has {l:?} values, `{}` {lf:?}",
+                        m.fluid_velocity
+                    )));
+                }
+            }
+        }
+        // Field channels.
+        for i in 0..self.peers.len() {
+            let spec = |f: &usize| FieldSpec {
+                id: *f as FieldId,
+                name: self.fields[*f].name.clone(),
+                len: self.fields[*f].len,
+            };
+            let publish: Vec<FieldSpec> = self.peers.list[i].outputs.iter().map(spec).collect();
+            let subscribe: Vec<FieldSpec> = self.peers.list[i].inputs.iter().map(spec).collect();
+            let name = self.peers.list[i].name.clone();
+            self.peers.list[i]
+                .ep
+                .open_fields(&subscribe, &publish)
+                .map_err(|source| CouplerError::Transport {
+                    participant: name,
+                    source,
+                })?;
+            self.peers.send(
+                i,
+                &Down::OpenFields { publish, subscribe },
+                "open fields".into(),
+            )?;
+        }
+        for i in 0..self.peers.len() {
+            match self.peers.wait(i)? {
+                Up::FieldsOpen => {}
+                u => return Err(self.peers.unexpected(i, &u, "FieldsOpen")),
+            }
+            let t0 = Instant::now();
+            while !self.peers.list[i].ep.connected() {
+                self.peers.watch()?;
+                if t0.elapsed() > startup {
+                    return Err(self.peers.error(i, "never subscribed to its inputs".into()));
+                }
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            for f in self.peers.list[i].outputs.clone() {
+                fields::read_output(&mut self.peers, &mut self.fields, i, f, 0, 0)?;
+                let fl = &mut self.fields[f];
+                fl.value.copy_from_slice(&fl.raw);
+                fl.prev_raw.copy_from_slice(&fl.raw);
+                fl.version = 1;
+            }
+        }
+        if let Some(m) = self.multiplier {
+            self.fields[m].version = 1;
+        }
+        Ok(())
+    }
+}

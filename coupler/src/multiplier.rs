@@ -1,0 +1,62 @@
+//! The coupler's half of the dynamic augmented Lagrangian: after each accepted window the
+//! multiplier λ, held fixed through the window's coupling iterations, is updated
+//! semi-implicitly from the converged interface velocities by [`timeint::multiplier`]
+//! (λⁿ⁺¹ = (λⁿ + β (u_f − u_s)ⁿ⁺ᵅᶠ·n)/(1 + r), the paper's eqs. 17–18), and its monitors
+//! (mean λ, largest normal mismatch, penalty dissipation) join the summary's series.
+
+use std::time::Instant;
+
+use protocol::message::StepInfo;
+
+use crate::fields::{self, Field};
+use crate::run::Engine;
+
+impl Engine<'_> {
+    /// λⁿ⁺¹ = (λⁿ + β (u_f − u_s)·n)/(1 + r), and the monitors of the constraint.
+    pub(crate) fn update_multiplier(&mut self, info: &StepInfo) {
+        let (Some(mf), Some(m)) = (self.multiplier, self.case.multiplier.as_ref()) else {
+            return;
+        };
+        let t0 = Instant::now();
+        let uf = fields::index(&self.fields, &m.fluid_velocity).expect("validated");
+        let us = fields::index(&self.fields, &m.structure_velocity).expect("validated");
+        let nf = m
+            .normal
+            .as_ref()
+            .and_then(|n| fields::index(&self.fields, n));
+        let mismatch = timeint::multiplier::normal_mismatch(
+            &self.fields[uf].value,
+            &self.fields[us].value,
+            nf.map(|nf| self.fields[nf].value.as_slice()),
+            m.dim,
+        );
+        let mut lambda = std::mem::take(&mut self.fields[mf].value);
+        let upd = timeint::multiplier::Multiplier {
+            beta: m.beta,
+            r: m.r,
+        }
+        .update(&mut lambda, &mismatch, info.dt);
+        let (worst, diss) = (upd.max_mismatch, upd.dissipation);
+        self.dissipation += diss;
+        let mean = if lambda.is_empty() {
+            0.0
+        } else {
+            lambda.iter().sum::<f64>() / lambda.len() as f64
+        };
+        self.fields[mf].value = lambda;
+        let Field { raw, value, .. } = &mut self.fields[mf];
+        raw.copy_from_slice(value);
+        self.fields[mf].version += 1;
+        let s = &mut self.summary.series;
+        s.entry("coupler.lambda_mean".into())
+            .or_default()
+            .push(mean);
+        s.entry("coupler.normal_mismatch_max".into())
+            .or_default()
+            .push(worst);
+        s.entry("coupler.penalty_dissipation".into())
+            .or_default()
+            .push(self.dissipation);
+        self.summary.coupler.compute += t0.elapsed().as_secs_f64();
+    }
+}
