@@ -320,14 +320,14 @@ fn sliding(quick: bool) -> Result<Vec<Check>, ArteryError> {
     Ok(vec![
         Check::new(
             "sliding",
-            "max |u_z| on the end faces, cm".into(),
+            "max |u_z| on the end faces, cm",
             worst,
             0.0,
             1e-10,
         ),
         Check::new(
             "sliding",
-            "min radial displacement on the ends > 0 (reported 0 = pass)".into(),
+            "min radial displacement on the ends > 0 (reported 0 = pass)",
             if expansion > 0.0 { 0.0 } else { 1.0 },
             0.0,
             0.0,
@@ -375,7 +375,7 @@ fn prestress(quick: bool) -> Result<Vec<Check>, ArteryError> {
         ),
         Check::new(
             "prestress",
-            "inner radial displacement after unloading < 0 (reported 0 = pass)".into(),
+            "inner radial displacement after unloading < 0 (reported 0 = pass)",
             if shrink < 0.0 { 0.0 } else { 1.0 },
             0.0,
             0.0,

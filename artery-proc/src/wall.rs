@@ -23,29 +23,33 @@
 //! evaluated as two GEMMs per element over all quadrature points at once. The follower pressure
 //! adds p Rₐ (∂(x,ξ × x,η)/∂y_b) ω — the only unsymmetric part of the tangent.
 //!
-//! # Time integration (Chung–Hulbert generalized-α)
+//! # Time integration (generalized-α, [`timeint::second_order`])
 //! Unknown y_{n+1}; a_{n+1} = (y_{n+1} − y_n − Δt v_n)/(βΔt²) − (1/(2β) − 1) a_n,
 //! v_{n+1} = v_n + Δt((1 − γ) a_n + γ a_{n+1}); the residual is evaluated with inertia at
 //! n+αm and everything else at n+αf, so the tangent is
-//! αf K + (αm/(βΔt²) + αf γ C_damp/(βΔt)) M.
+//! αf K + (αm/(βΔt²) + αf γ C_damp/(βΔt)) M. The parameters are the coupled run's shared set
+//! (the coupler sends them); Newton is the shared driver of [`iga::newton`].
 //!
 //! # Linear solves
 //! The symmetric part (all but the follower pressure) is factored by sparse Cholesky with its
 //! symbolic analysis kept for the whole run. The factor is reused across Newton iterations and
 //! time steps as the preconditioner of GMRES on the current full tangent (solved to 1e-12, so
 //! Newton stays consistent and converges quadratically); when GMRES needs more than 12
-//! iterations the next solve refactors. If the symmetric part is not positive definite the full
-//! tangent goes to sparse LU.
+//! iterations the next solve refactors ([`iga::stale`], the policy the leaflets share). If the
+//! symmetric part is not positive definite the full tangent goes to sparse LU.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Mutex;
 
+use iga::IgaError;
 use iga::assembly::{
     Assembler, Element, ElementEval, Kernel, Mode, SparseMatrix, apply_dirichlet, face_elements,
 };
-use iga::krylov::{Gmres, GmresParams, Preconditioner};
+use iga::krylov::GmresParams;
 use iga::multipatch::{Multipatch, PatchFace};
+use iga::newton::{self, LineSearch, NewtonError, NonlinearSystem};
 use iga::solve::{Cholesky, SparseLu};
+use iga::stale::{StaleFactor, StaleParams};
 use nalgebra::Vector3;
 use timeint::GenAlpha;
 use timeint::second_order::{Levels, Tangent};
@@ -94,9 +98,28 @@ pub struct NewtonParams {
     pub rtol: f64,
     /// Absolute residual tolerance, in dyn.
     pub atol: f64,
-    /// Also converged when an update changes no displacement by more than `dtol` × max |y|
-    /// (the residual has reached its round-off floor).
+    /// Also converged when an update ‖Δy‖ ≤ `dtol` ‖y‖ (the residual has reached its
+    /// round-off floor).
     pub dtol: f64,
+}
+
+impl NewtonParams {
+    /// The shared driver's parameters: these tolerances and the growth line search (a trial
+    /// that inverts an element or grows the residual a thousandfold is halved).
+    pub fn driver(&self) -> newton::NewtonParams {
+        newton::NewtonParams {
+            max_iterations: self.max_iterations,
+            rtol: self.rtol,
+            atol: self.atol,
+            dtol: self.dtol,
+            min_iterations: 0,
+            floor: 0.0,
+            line_search: LineSearch::Growth {
+                factor: 1e3,
+                max_halvings: 10,
+            },
+        }
+    }
 }
 
 impl Default for NewtonParams {
@@ -134,6 +157,84 @@ enum Time<'a> {
     },
 }
 
+/// The wall's residual and tangent within one solve, for the Newton driver.
+struct WallSystem<'w, 'a> {
+    wall: &'w mut Wall,
+    loads: &'a Loads,
+    time: Time<'a>,
+    free: Vec<bool>,
+    has_p: bool,
+    /// GMRES iterations, summed.
+    krylov: usize,
+    /// Seconds in assembly and in linear solves.
+    seconds: (f64, f64),
+}
+
+impl<'w, 'a> WallSystem<'w, 'a> {
+    fn new(wall: &'w mut Wall, loads: &'a Loads, time: Time<'a>) -> Self {
+        let mut free = vec![true; wall.num_dofs()];
+        for &d in &wall.fixed {
+            free[d] = false;
+        }
+        Self {
+            wall,
+            loads,
+            time,
+            free,
+            has_p: false,
+            krylov: 0,
+            seconds: (0.0, 0.0),
+        }
+    }
+}
+
+impl NonlinearSystem for WallSystem<'_, '_> {
+    type Error = ArteryError;
+
+    fn residual_len(&self) -> usize {
+        self.wall.num_dofs()
+    }
+
+    /// R(y) and the tangents; R is zero on the constrained dofs; returns ‖f_ext‖.
+    fn residual(&mut self, u: &[f64], r: &mut [f64], _: bool) -> Result<f64, ArteryError> {
+        let t0 = std::time::Instant::now();
+        let (fext_norm, has_p) = self.wall.residual_tangent(u, self.loads, self.time, r)?;
+        self.has_p = has_p;
+        for &d in &self.wall.fixed {
+            r[d] = 0.0;
+        }
+        self.seconds.0 += t0.elapsed().as_secs_f64();
+        Ok(fext_norm)
+    }
+
+    /// (αf K) Δy = −R on the free dofs.
+    fn correction(&mut self, r: &[f64], du: &mut [f64]) -> Result<(), ArteryError> {
+        let t1 = std::time::Instant::now();
+        let w = &mut *self.wall;
+        let mut rhs: Vec<f64> = r.iter().map(|x| -x).collect();
+        let zeros = vec![0.0; w.fixed.len()];
+        apply_dirichlet(&mut w.k, &mut rhs, &w.fixed, &zeros);
+        zero_rows_cols(&mut w.kp, &self.free);
+        for ((f, k), p) in w
+            .full
+            .values_mut()
+            .iter_mut()
+            .zip(w.k.values())
+            .zip(w.kp.values())
+        {
+            *f = k + p;
+        }
+        du.iter_mut().for_each(|x| *x = 0.0);
+        self.krylov += w.linear_solve(&rhs, du, self.has_p)?;
+        self.seconds.1 += t1.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn recoverable(&self, e: &ArteryError) -> bool {
+        matches!(e, ArteryError::Inverted { .. })
+    }
+}
+
 /// The wall: mesh, material, constraints, prestress and the reused linear-algebra structures.
 pub struct Wall {
     mesh: Multipatch,
@@ -151,18 +252,25 @@ pub struct Wall {
     kp: SparseMatrix,
     /// k + kp after the constraints: the full tangent GMRES and LU see.
     full: SparseMatrix,
-    chol: Option<Cholesky>,
+    /// Cholesky of the symmetric part, kept and used as GMRES's preconditioner
+    /// ([`iga::stale`]).
+    chol: StaleFactor<Cholesky>,
+    /// LU of the full tangent, once the symmetric part was found indefinite.
     lu: Option<SparseLu>,
     mode: Mode,
-    last_info: NewtonInfo,
-    /// The Cholesky factor is of the current tangent.
-    fresh: bool,
-    /// Refactor at the next solve.
-    refactor: bool,
 }
 
-/// GMRES iterations with a stale factor beyond which the next solve refactors.
-const REFACTOR_AFTER: usize = 12;
+/// The stale-factor policy of the wall: GMRES(40) to 1e-12 (80 iterations at most) on the full
+/// tangent, the factor refreshed after a solve that took more than 12 iterations.
+const STALE: StaleParams = StaleParams {
+    gmres: GmresParams {
+        restart: 40,
+        rtol: 1e-12,
+        atol: 0.0,
+        max_iter: 80,
+    },
+    refactor_after: 12,
+};
 
 impl Wall {
     /// A wall on `mesh` (reference configuration) of density `rho` (g/cm³) and mass-proportional
@@ -217,12 +325,9 @@ impl Wall {
             k,
             kp,
             full,
-            chol: None,
+            chol: StaleFactor::new(STALE),
             lu: None,
             mode: Mode::Parallel,
-            last_info: NewtonInfo::default(),
-            fresh: false,
-            refactor: false,
         };
         wall.set_constraints(constraints)?;
         Ok(wall)
@@ -484,24 +589,20 @@ impl Wall {
         alpha: GenAlpha,
         loads: &Loads,
     ) -> Result<NewtonInfo, ArteryError> {
-        let params = NewtonParams {
-            max_iterations: 1,
-            rtol: 0.0,
-            atol: 0.0,
-            dtol: 0.0,
-        };
-        match self.newton(
-            &mut next.u,
-            loads,
-            &params,
-            Time::Dynamic { prev, dt, alpha },
-        ) {
-            Err(ArteryError::Newton { residuals, .. }) => Ok(NewtonInfo {
-                residuals,
-                ..self.last_info.clone()
-            }),
-            other => other,
+        self.impose(&mut next.u);
+        let mut sys = WallSystem::new(self, loads, Time::Dynamic { prev, dt, alpha });
+        let mut r = vec![0.0; sys.residual_len()];
+        let mut du = vec![0.0; r.len()];
+        sys.residual(&next.u, &mut r, true)?;
+        sys.correction(&r, &mut du)?;
+        for (x, d) in next.u.iter_mut().zip(&du) {
+            *x += d;
         }
+        Ok(NewtonInfo {
+            residuals: vec![sys.norm(&r)],
+            krylov_iterations: sys.krylov,
+            seconds: sys.seconds,
+        })
     }
 
     /// One generalized-α step from `prev` to `next` (its `u` holds the initial guess, e.g.
@@ -528,6 +629,15 @@ impl Wall {
         Ok(info)
     }
 
+    /// Sets the constrained entries of `u` to their prescribed values.
+    fn impose(&self, u: &mut [f64]) {
+        assert_eq!(u.len(), self.num_dofs(), "displacement length");
+        for (&d, &v) in self.fixed.iter().zip(&self.fixed_value) {
+            u[d] = v;
+        }
+    }
+
+    /// The shared Newton driver ([`iga::newton`]) on the wall's residual.
     fn newton(
         &mut self,
         u: &mut [f64],
@@ -535,83 +645,33 @@ impl Wall {
         params: &NewtonParams,
         time: Time<'_>,
     ) -> Result<NewtonInfo, ArteryError> {
-        let n = self.num_dofs();
-        assert_eq!(u.len(), n, "displacement length");
-        for (&d, &v) in self.fixed.iter().zip(&self.fixed_value) {
-            u[d] = v;
+        self.impose(u);
+        let mut sys = WallSystem::new(self, loads, time);
+        let result = newton::solve(&mut sys, u, &params.driver());
+        let (krylov_iterations, seconds) = (sys.krylov, sys.seconds);
+        match result {
+            Ok(info) => Ok(NewtonInfo {
+                residuals: info.residuals,
+                krylov_iterations,
+                seconds,
+            }),
+            Err(NewtonError::NoConvergence {
+                iterations,
+                residuals,
+                detail,
+            }) => Err(ArteryError::Newton {
+                iterations,
+                residuals,
+                detail,
+            }),
+            Err(NewtonError::System(e)) => Err(e),
         }
-        let mut free = vec![true; n];
-        for &d in &self.fixed {
-            free[d] = false;
-        }
-        let mut info = NewtonInfo::default();
-        let mut r = vec![0.0; n];
-        let mut du = vec![0.0; n];
-        let mut reference = 0.0f64;
-        for it in 0..params.max_iterations {
-            let t0 = std::time::Instant::now();
-            let (fext_norm, has_p) = self.residual_tangent(u, loads, time, &mut r)?;
-            info.seconds.0 += t0.elapsed().as_secs_f64();
-            let norm = r
-                .iter()
-                .zip(&free)
-                .filter(|p| *p.1)
-                .map(|p| p.0 * p.0)
-                .sum::<f64>()
-                .sqrt();
-            info.residuals.push(norm);
-            if !norm.is_finite() {
-                return Err(ArteryError::Newton {
-                    iterations: it + 1,
-                    residuals: info.residuals,
-                    detail: "the residual is not finite".into(),
-                });
-            }
-            if it == 0 {
-                reference = norm.max(fext_norm);
-            }
-            if norm <= params.rtol * reference + params.atol {
-                return Ok(info);
-            }
-            let t1 = std::time::Instant::now();
-            // Solve (αf K) Δu = −R on the free dofs.
-            let zeros = vec![0.0; self.fixed.len()];
-            r.iter_mut().for_each(|x| *x = -*x);
-            apply_dirichlet(&mut self.k, &mut r, &self.fixed, &zeros);
-            zero_rows_cols(&mut self.kp, &free);
-            for ((f, k), p) in self
-                .full
-                .values_mut()
-                .iter_mut()
-                .zip(self.k.values())
-                .zip(self.kp.values())
-            {
-                *f = k + p;
-            }
-            du.iter_mut().for_each(|x| *x = 0.0);
-            info.krylov_iterations += self.linear_solve(&r, &mut du, has_p)?;
-            info.seconds.1 += t1.elapsed().as_secs_f64();
-            for (x, d) in u.iter_mut().zip(&du) {
-                *x += d;
-            }
-            let umax = u.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let dmax = du.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            if it > 0 && dmax <= params.dtol * umax {
-                return Ok(info);
-            }
-        }
-        self.last_info = info.clone();
-        Err(ArteryError::Newton {
-            iterations: params.max_iterations,
-            residuals: info.residuals,
-            detail: format!(
-                "no convergence to rtol {:.1e} in {} iterations",
-                params.rtol, params.max_iterations
-            ),
-        })
     }
 
-    /// Solves with the symmetric matrix `k` (+ `kp` when `has_p`) → iterations of GMRES.
+    /// Solves the full tangent (`self.full`) x = b: GMRES preconditioned by the kept Cholesky
+    /// factor of the symmetric part `k` (directly when fresh and `k` is the whole tangent,
+    /// `!has_p`); the LU of the full tangent once `k` was found indefinite. Returns GMRES's
+    /// iterations.
     fn linear_solve(
         &mut self,
         b: &[f64],
@@ -619,46 +679,10 @@ impl Wall {
         has_p: bool,
     ) -> Result<usize, ArteryError> {
         if self.lu.is_none() {
-            // Factor when there is no factor yet or the last solve asked for a fresh one;
-            // otherwise the factor of an earlier tangent preconditions GMRES on this one (the
-            // Newton step stays that of the current tangent, to GMRES's tolerance).
-            let mut ok = true;
-            if self.chol.is_none() || self.refactor {
-                ok = self.factor_symmetric();
-            }
-            if ok {
-                for attempt in 0..2 {
-                    let chol = self.chol.as_ref().expect("factored");
-                    if self.fresh && !has_p {
-                        x.copy_from_slice(b);
-                        chol.solve_in_place(x);
-                        iga::clear_upper_simd_state();
-                        return Ok(0);
-                    }
-                    let pre = CholPre(chol);
-                    let mut gmres = Gmres::new(GmresParams {
-                        restart: 40,
-                        rtol: 1e-12,
-                        atol: 0.0,
-                        max_iter: 80,
-                    });
-                    x.iter_mut().for_each(|v| *v = 0.0);
-                    let res = gmres.solve(&self.full, &pre, b, x);
-                    iga::clear_upper_simd_state();
-                    match res {
-                        Ok(info) => {
-                            // A slowing preconditioner is refreshed at the next solve.
-                            self.refactor = info.iterations > REFACTOR_AFTER;
-                            return Ok(info.iterations);
-                        }
-                        Err(e) if self.fresh || attempt == 1 => return Err(e.into()),
-                        Err(_) => {
-                            if !self.factor_symmetric() {
-                                break;
-                            }
-                        }
-                    }
-                }
+            match self.chol.solve(&self.full, &self.k, !has_p, b, x) {
+                Ok(info) => return Ok(info.iterations),
+                Err(IgaError::Factorization { .. }) => {}
+                Err(e) => return Err(e.into()),
             }
         }
         // Indefinite symmetric part (or a previous fallback): LU of the full tangent.
@@ -670,24 +694,6 @@ impl Wall {
         self.lu.as_ref().expect("factored").solve_in_place(x);
         iga::clear_upper_simd_state();
         Ok(0)
-    }
-
-    /// Cholesky of the current symmetric part; false if it is not positive definite.
-    fn factor_symmetric(&mut self) -> bool {
-        let ok = match &mut self.chol {
-            Some(c) => c.factor(&self.k).is_ok(),
-            None => match Cholesky::new(&self.k) {
-                Ok(c) => {
-                    self.chol = Some(c);
-                    true
-                }
-                Err(_) => false,
-            },
-        };
-        iga::clear_upper_simd_state();
-        self.fresh = ok;
-        self.refactor = false;
-        ok
     }
 
     /// Residual R (into `r`) and the tangents (into `self.k`, `self.kp`) at the iterate `u`
@@ -728,7 +734,7 @@ impl Wall {
         };
         self.asm
             .assemble(&self.mesh, &kernel, Some(&mut self.k), Some(r), self.mode)?;
-        self.fresh = false;
+        self.chol.values_changed();
         if let Some((patch, element, det)) = *bad.lock().expect("no panics while held") {
             return Err(ArteryError::Inverted {
                 patch,
@@ -998,16 +1004,6 @@ fn zero_rows_cols(m: &mut SparseMatrix, free: &[bool]) {
                 vals[k] = 0.0;
             }
         }
-    }
-}
-
-struct CholPre<'a>(&'a Cholesky);
-
-impl Preconditioner for CholPre<'_> {
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
-        z.copy_from_slice(r);
-        self.0.solve_in_place(z);
-        iga::clear_upper_simd_state();
     }
 }
 

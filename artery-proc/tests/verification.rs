@@ -7,17 +7,10 @@ fn assert_all_pass(name: &str, quick: bool) {
     let rows = verify::run(name, quick).unwrap();
     assert!(!rows.is_empty());
     for r in &rows {
-        eprintln!(
-            "{} | {} | computed {:.6e} | reference {:.6e} | error {:.3e} (tol {:.1e})",
-            r.case, r.quantity, r.computed, r.reference, r.error, r.tolerance
-        );
+        eprintln!("{}", r.line());
     }
     for r in &rows {
-        assert!(
-            r.pass,
-            "{}: {} = {} vs {} (error {:e} > {:e})",
-            r.case, r.quantity, r.computed, r.reference, r.error, r.tolerance
-        );
+        assert!(r.pass(), "{}", r.line());
     }
 }
 

@@ -2,7 +2,9 @@
 //! references, run by real processes through the real transport.
 //!
 //! Every check loads its case from `cases/verify/`, runs it (possibly at several Δt), and
-//! returns rows: case, quantity, computed, reference, relative error, tolerance, pass.
+//! returns rows ([`Row`]): case, quantity, computed, reference, error, the tolerance of the
+//! reference and the regression guard (about 3 × the error reached when the row was written);
+//! a row is `pass`, `FAIL` or only `reported`.
 //!
 //! | check | what it asserts |
 //! |---|---|
@@ -18,64 +20,13 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use serde::Serialize;
-
 use crate::case::{Case, Method};
 use crate::output::Summary;
 use crate::run::{RunOptions, run_case};
 use crate::supervisor::ProcessLauncher;
 
-/// One checked quantity.
-#[derive(Clone, Debug, Serialize)]
-pub struct Row {
-    /// Check name.
-    pub case: String,
-    /// What was measured.
-    pub quantity: String,
-    /// Measured value.
-    pub computed: f64,
-    /// Reference value.
-    pub reference: f64,
-    /// |computed − reference| / |reference| (absolute when the reference is 0).
-    pub rel_error: f64,
-    /// Largest accepted error (same measure).
-    pub tolerance: f64,
-    /// Within tolerance.
-    pub pass: bool,
-}
-
-impl Row {
-    fn new(
-        case: &str,
-        quantity: impl Into<String>,
-        computed: f64,
-        reference: f64,
-        tolerance: f64,
-    ) -> Self {
-        let err = if reference == 0.0 {
-            computed.abs()
-        } else {
-            ((computed - reference) / reference).abs()
-        };
-        Row {
-            case: case.into(),
-            quantity: quantity.into(),
-            computed,
-            reference,
-            rel_error: err,
-            tolerance,
-            pass: err <= tolerance,
-        }
-    }
-
-    /// A row that passes when `computed ≤ reference`.
-    fn at_most(case: &str, quantity: impl Into<String>, computed: f64, reference: f64) -> Self {
-        let mut r = Row::new(case, quantity, computed, reference, 0.0);
-        r.rel_error = (computed - reference) / reference;
-        r.pass = computed <= reference;
-        r
-    }
-}
+/// One checked quantity: the ladder's one row type ([`protocol::verify::Check`]).
+pub use protocol::verify::Check as Row;
 
 /// Where checks find cases and programs and put their runs.
 #[derive(Clone, Debug)]
@@ -140,6 +91,7 @@ pub const CHECKS: &[&str] = &[
     "fluid-windkessel",
     "fluid-immersed-disk",
     "fluid-backflow",
+    "fluid-large-step",
     "fluid-schafer-turek",
 ];
 
@@ -204,12 +156,7 @@ fn physics(role: &str, check: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, 
         .into_iter()
         .map(|r| Row {
             case: format!("{role}-{}", r.case),
-            quantity: r.quantity,
-            computed: r.computed,
-            reference: r.reference,
-            rel_error: r.error,
-            tolerance: r.tolerance,
-            pass: r.pass,
+            ..r
         })
         .collect())
 }
@@ -562,28 +509,13 @@ pub fn main(
     };
     let mut all = Vec::new();
     let mut failed = false;
-    if !json {
-        println!(
-            "{:<22} {:<78} {:>12} {:>12} {:>10} {:>10} pass",
-            "case", "quantity", "computed", "reference", "rel.err", "tol"
-        );
-    }
     for n in &names {
         match check(n, quick, &setup) {
             Ok(rows) => {
                 for r in rows {
-                    failed |= !r.pass;
+                    failed |= !r.pass();
                     if !json {
-                        println!(
-                            "{:<22} {:<78} {:>12.5e} {:>12.5e} {:>10.2e} {:>10.2e} {}",
-                            r.case,
-                            r.quantity,
-                            r.computed,
-                            r.reference,
-                            r.rel_error,
-                            r.tolerance,
-                            if r.pass { "yes" } else { "NO" }
-                        );
+                        println!("{}", r.line());
                     }
                     all.push(r);
                 }

@@ -10,6 +10,7 @@
 //! density = 1.0                          # g/cm³
 //! viscosity = 0.03                       # g/(cm s)
 //! output_every = 10                      # steps between XDMF outputs (0: none)
+//! substeps = 2                           # halvings allowed to a failing step (default 0)
 //! [participant.params.mesh]              # an O-grid pipe along z …
 //! radius = 0.5
 //! length = 5.0
@@ -105,6 +106,11 @@ pub struct Params {
     /// Steps between outputs.
     #[serde(default = "ten")]
     pub output_every: u64,
+    /// How many times a time step whose Newton iteration or linear solves fail may be halved
+    /// (each half retried the same way; [`FluidSolver::step`]); 0: a failing step ends the
+    /// run. Every split is reported (`fluid_substeps`, and a line in the log).
+    #[serde(default)]
+    pub substeps: usize,
     /// The mesh.
     pub mesh: MeshParams,
     /// Boundary conditions.
@@ -378,6 +384,8 @@ pub struct FluidParticipant {
     probes: Vec<(String, PointRow)>,
     wall: Option<Wall>,
     last_newton: usize,
+    /// Sub-steps the last solve took (0: whole).
+    last_substeps: usize,
 }
 
 impl FluidParticipant {
@@ -401,6 +409,7 @@ impl FluidParticipant {
             probes: Vec::new(),
             wall: None,
             last_newton: 0,
+            last_substeps: 0,
         })
     }
 
@@ -926,23 +935,40 @@ impl Subsolver for FluidParticipant {
             s.set_immersed(pts, spec.allow_outside)?;
         }
         let a = step.alpha;
-        let info = s.step(step.dt, a, &NewtonParams::default()).map_err(|e| {
+        let newton = NewtonParams {
+            substeps: self.params.substeps,
+            ..NewtonParams::default()
+        };
+        let info = s.step(step.dt, a, &newton).map_err(|e| {
             format!(
                 "fluid at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
                 step.step, step.t
             )
         })?;
         self.last_newton = info.iterations;
+        self.last_substeps = info.substeps;
+        if info.substeps > 0 {
+            eprintln!(
+                "fluid: step {} (t = {:.6e} s, Δt {:e} s), coupling iteration {iteration}: taken in {} sub-steps",
+                step.step, step.t, step.dt, info.substeps
+            );
+        }
         self.write_outputs(Some(a.alpha_f), outputs)
     }
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
         let s = self.solver.as_ref().expect("initialized");
         self.accepted = Some(s.save());
-        let mut q = vec![Quantity {
-            name: "fluid_newton_iterations".into(),
-            value: self.last_newton as f64,
-        }];
+        let mut q = vec![
+            Quantity {
+                name: "fluid_newton_iterations".into(),
+                value: self.last_newton as f64,
+            },
+            Quantity {
+                name: "fluid_substeps".into(),
+                value: self.last_substeps as f64,
+            },
+        ];
         for face in &self.traction_faces {
             q.push(Quantity {
                 name: format!("{face}_flow_rate"),

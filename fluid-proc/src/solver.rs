@@ -36,6 +36,7 @@ use iga::assembly::{
 use iga::krylov::{BlockCsr, BlockIlu0, Gmres, GmresParams, LinearOperator};
 use iga::locate::{LocateParams, Location, Locator};
 use iga::multipatch::{Multipatch, PatchFace};
+use iga::newton::{self, LineSearch, NewtonError, NonlinearSystem};
 use iga::solve::SparseLu;
 
 use timeint::GenAlpha;
@@ -65,6 +66,9 @@ pub struct NewtonParams {
     pub atol: f64,
     /// The linear solver.
     pub linear: LinearSolver,
+    /// How many times a failing time step may be halved ([`FluidSolver::step`]); 0: a step
+    /// that fails is an error.
+    pub substeps: usize,
 }
 
 impl Default for NewtonParams {
@@ -79,6 +83,27 @@ impl Default for NewtonParams {
                 atol: 0.0,
                 max_iter: 2000,
             }),
+            substeps: 0,
+        }
+    }
+}
+
+impl NewtonParams {
+    /// The shared driver's parameters: these tolerances and the Armijo line search (a
+    /// correction is halved, up to six times, until the residual falls by at least 1e-4 of the
+    /// step fraction; a full Newton step passes near the solution).
+    pub fn driver(&self) -> newton::NewtonParams {
+        newton::NewtonParams {
+            max_iterations: self.max_iter,
+            rtol: self.rtol,
+            atol: self.atol,
+            dtol: 0.0,
+            min_iterations: 0,
+            floor: 0.0,
+            line_search: LineSearch::Armijo {
+                c: 1e-4,
+                max_halvings: 6,
+            },
         }
     }
 }
@@ -96,6 +121,8 @@ pub struct NewtonInfo {
     pub assembly_seconds: f64,
     /// Seconds spent factorizing and solving.
     pub solve_seconds: f64,
+    /// Steps of reduced size the step was taken in (0: the step was taken whole).
+    pub substeps: usize,
     /// Of `assembly_seconds`, those spent on the immersed surface's terms.
     pub immersed_seconds: f64,
     /// Of `solve_seconds`, those spent factorizing the ILU(0) preconditioner (the rest is
@@ -305,6 +332,8 @@ pub struct FluidSolver {
     immersed: Option<ImmersedState>,
     /// Keep the ILU(0) factors across Newton iterations and steps while GMRES converges fast.
     reuse_preconditioner: bool,
+    /// GMRES's failure with a fresh preconditioner falls back to sparse LU (small systems).
+    direct_fallback: bool,
     /// Preconditioner factorizations so far.
     factorizations: usize,
     /// Nanoseconds spent on immersed terms so far (read by Newton for its info).
@@ -370,6 +399,7 @@ impl FluidSolver {
             locator: None,
             immersed: None,
             reuse_preconditioner: true,
+            direct_fallback: true,
             factorizations: 0,
             immersed_nanos: std::sync::atomic::AtomicU64::new(0),
             preconditioner_seconds: 0.0,
@@ -1169,13 +1199,75 @@ impl FluidSolver {
     }
 
     /// One generalized-α step of size `dt` with the parameters `alpha` (first-order form,
-    /// [`timeint::first_order`]) from the current state;
-    /// velocity data and pressures must hold their values at the new level (tractions at
-    /// n + αf).
+    /// [`timeint::first_order`]) from the current state; velocity data and pressures must hold
+    /// their values at the new level (tractions at n + αf).
+    ///
+    /// With `params.substeps` > 0 a step whose Newton iteration fails (within at most 10
+    /// iterations) or whose linear systems GMRES cannot solve is taken again as two steps of
+    /// `dt`/2 (each may be halved again, `substeps` times in all): the first towards the
+    /// velocity data halfway between the current state and the step's, the second to them;
+    /// tractions, body force and mesh motion keep their values. Large steps defeat both Newton
+    /// and the ILU(0)-preconditioned GMRES (the mass term that keeps the tangent diagonally
+    /// dominant shrinks as 1/Δt, and the stabilization τ_M, no longer bounded by Δt/2, follows
+    /// the velocity), where half steps are cheap: on the pipe below, Δt = 0.1 s fails after 20
+    /// Newton iterations and 35 s of direct solves, Δt = 0.025 s takes 3–4 iterations of
+    /// 20–40 GMRES iterations each. [`NewtonInfo::substeps`] reports the split.
     ///
     /// # Errors
     /// As [`solve_steady`](Self::solve_steady); `dt` must be positive.
     pub fn step(
+        &mut self,
+        dt: f64,
+        alpha: GenAlpha,
+        params: &NewtonParams,
+    ) -> Result<NewtonInfo, FluidError> {
+        if params.substeps == 0 {
+            return self.step_whole(dt, alpha, params);
+        }
+        // An attempt that may fail cheaply: a converging step takes a handful of iterations,
+        // and a system GMRES cannot solve is a step too large, not one for sparse LU.
+        let attempt = NewtonParams {
+            max_iter: params.max_iter.min(10),
+            ..*params
+        };
+        let fallback = std::mem::replace(&mut self.direct_fallback, false);
+        let whole = self.step_whole(dt, alpha, &attempt);
+        self.direct_fallback = fallback;
+        match whole {
+            Err(
+                FluidError::Newton { .. }
+                | FluidError::Mesh(IgaError::NoConvergence { .. } | IgaError::Factorization { .. }),
+            ) => {
+                let half = NewtonParams {
+                    substeps: params.substeps - 1,
+                    ..*params
+                };
+                let target = self.fixed.clone();
+                self.fixed = target
+                    .iter()
+                    .enumerate()
+                    .map(|(k, v)| v.map(|v| 0.5 * (self.up[k] + v)))
+                    .collect();
+                let first = self.step(0.5 * dt, alpha, &half);
+                self.fixed = target;
+                let mut info = first?;
+                let second = self.step(0.5 * dt, alpha, &half)?;
+                info.substeps = info.substeps.max(1) + second.substeps.max(1);
+                info.iterations += second.iterations;
+                info.residuals.extend(second.residuals);
+                info.linear_iterations.extend(second.linear_iterations);
+                info.assembly_seconds += second.assembly_seconds;
+                info.solve_seconds += second.solve_seconds;
+                info.preconditioner_seconds += second.preconditioner_seconds;
+                info.immersed_seconds += second.immersed_seconds;
+                Ok(info)
+            }
+            other => other,
+        }
+    }
+
+    /// One step as a whole.
+    fn step_whole(
         &mut self,
         dt: f64,
         alpha: GenAlpha,
@@ -1469,6 +1561,8 @@ impl FluidSolver {
         Ok(rank_one)
     }
 
+    /// The shared Newton driver ([`iga::newton`], Armijo line search) on the residual at the
+    /// levels `levels` gives for each iterate.
     fn newton(
         &mut self,
         x: &mut [f64],
@@ -1476,114 +1570,58 @@ impl FluidSolver {
         levels: impl Fn(&[f64]) -> Levels,
     ) -> Result<NewtonInfo, FluidError> {
         let n = x.len();
-        let mut info = NewtonInfo::default();
-        let mut r = vec![0.0; n];
         let fixed: Vec<usize> = (0..n).filter(|&k| self.fixed[k].is_some()).collect();
-        let zeros = vec![0.0; fixed.len()];
-        let mut matrix = self
+        let matrix = self
             .matrix
             .take()
             .expect("the tangent storage is returned after each solve");
-        let mut r0 = f64::NAN;
-        let mut reaction = vec![0.0; n];
-        let mut last: Option<(f64, Vec<f64>)> = None;
-        let mut backtracks = 0;
         let immersed0 = self
             .immersed_nanos
             .load(std::sync::atomic::Ordering::Relaxed);
         let preconditioner0 = self.preconditioner_seconds;
-        let result = (|| {
-            for it in 0..=params.max_iter {
-                let t0 = Instant::now();
-                let lv = levels(x);
-                let want_matrix = it < params.max_iter;
-                let mut rank_one =
-                    self.residual(&lv, want_matrix.then_some(&mut matrix), &mut r)?;
-                info.assembly_seconds += t0.elapsed().as_secs_f64();
-                for &k in &fixed {
-                    reaction[k] = r[k];
-                    r[k] = 0.0;
-                }
-                let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-                info.residuals.push(norm);
-                if !norm.is_finite() {
-                    return Err(FluidError::Newton {
-                        iterations: it,
-                        residuals: info.residuals.clone(),
-                        detail: "the residual is not finite".into(),
-                    });
-                }
-                if it == 0 {
-                    r0 = norm;
-                }
-                // Backtracking: an iterate whose residual grew tenfold takes half the step back
-                // (up to six times) before the next tangent is formed.
-                if let Some((prev, step)) = last.as_mut()
-                    && norm > 10.0 * *prev
-                    && backtracks < 6
-                {
-                    for (xi, d) in x.iter_mut().zip(step.iter_mut()) {
-                        *d *= 0.5;
-                        *xi -= *d;
-                    }
-                    backtracks += 1;
-                    info.residuals.pop();
-                    continue;
-                }
-                backtracks = 0;
-                if norm <= params.atol || norm <= params.rtol * r0 {
-                    info.iterations = it;
-                    return Ok(());
-                }
-                if it == params.max_iter {
-                    break;
-                }
-                let t1 = Instant::now();
-                for v in r.iter_mut() {
-                    *v = -*v;
-                }
-                apply_dirichlet(&mut matrix, &mut r, &fixed, &zeros);
-                for (_, c) in &mut rank_one {
-                    for &k in &fixed {
-                        c[k] = 0.0;
-                    }
-                }
-                let lin = self.solve_linear(&matrix, &rank_one, &mut r, params.linear)?;
-                if let Some(k) = lin {
-                    info.linear_iterations.push(k);
-                }
-                if std::env::var_os("VALSALVA_FLUID_DEBUG").is_some() {
-                    eprintln!(
-                        "newton {it}: |R| {norm:e}, linear {lin:?}, t {:.3}",
-                        t1.elapsed().as_secs_f64()
-                    );
-                }
-                for (xi, d) in x.iter_mut().zip(&r) {
-                    *xi += d;
-                }
-                last = Some((norm, r.clone()));
-                info.solve_seconds += t1.elapsed().as_secs_f64();
-            }
-            Err(FluidError::Newton {
-                iterations: params.max_iter,
-                residuals: info.residuals.clone(),
-                detail: format!(
-                    "no convergence to rtol {:e} / atol {:e}",
-                    params.rtol, params.atol
-                ),
-            })
-        })();
+        let mut sys = FluidSystem {
+            zeros: vec![0.0; fixed.len()],
+            fixed,
+            matrix,
+            rank_one: Vec::new(),
+            reaction: vec![0.0; n],
+            levels,
+            linear: params.linear,
+            info: NewtonInfo::default(),
+            solver: self,
+        };
+        let result = newton::solve(&mut sys, x, &params.driver());
+        let FluidSystem {
+            matrix,
+            reaction,
+            mut info,
+            ..
+        } = sys;
         self.matrix = Some(matrix);
-        if result.is_ok() {
-            self.reaction = Some(reaction);
-        }
         info.preconditioner_seconds = self.preconditioner_seconds - preconditioner0;
         info.immersed_seconds = 1e-9
             * (self
                 .immersed_nanos
                 .load(std::sync::atomic::Ordering::Relaxed)
                 - immersed0) as f64;
-        result.map(|()| info)
+        match result {
+            Ok(d) => {
+                self.reaction = Some(reaction);
+                info.iterations = d.iterations;
+                info.residuals = d.residuals;
+                Ok(info)
+            }
+            Err(NewtonError::NoConvergence {
+                iterations,
+                residuals,
+                detail,
+            }) => Err(FluidError::Newton {
+                iterations,
+                residuals,
+                detail,
+            }),
+            Err(NewtonError::System(e)) => Err(e),
+        }
     }
 
     /// Solves K δ = b in place; returns the Krylov iteration count for GMRES.
@@ -1611,10 +1649,18 @@ impl FluidSolver {
                 Ok(None)
             }
             LinearSolver::Gmres(gp) => {
+                // Whether the ILU(0) is of this matrix (made or refactored in this call).
+                let mut fresh = false;
                 if !matches!(self.factor, Factor::Ilu(_)) {
                     let csr = BlockCsr::from_csc(k)?;
                     let t = Instant::now();
-                    let ilu = BlockIlu0::new(&csr)?;
+                    let ilu = match BlockIlu0::new(&csr) {
+                        Ok(ilu) => ilu,
+                        Err(e) => {
+                            let rhs = b.to_vec();
+                            return self.direct_fallback(k, rank_one, &rhs, b, e);
+                        }
+                    };
                     self.preconditioner_seconds += t.elapsed().as_secs_f64();
                     self.factor = Factor::Ilu(Box::new(IluState {
                         csr,
@@ -1623,16 +1669,22 @@ impl FluidSolver {
                         base: None,
                     }));
                     self.factorizations += 1;
+                    fresh = true;
                 } else if let Factor::Ilu(st) = &mut self.factor {
                     st.csr.refresh(k);
                     if !self.reuse_preconditioner {
-                        refactor_timed(
+                        if let Err(e) = refactor_timed(
                             &mut st.ilu,
                             &st.csr,
                             &mut self.preconditioner_seconds,
                             &mut self.factorizations,
-                        )?;
-                        st.base = None;
+                        ) {
+                            // A singular pivot block: the kept ILU is of no matrix now.
+                            self.factor = Factor::None;
+                            let rhs = b.to_vec();
+                            return self.direct_fallback(k, rank_one, &rhs, b, e);
+                        }
+                        fresh = true;
                     }
                 }
                 let Factor::Ilu(st) = &mut self.factor else {
@@ -1645,32 +1697,47 @@ impl FluidSolver {
                     terms: rank_one,
                 };
                 // A kept (stale) preconditioner gets twice the iterations it took when fresh
-                // (at least 20); past that it is refactored and GMRES goes on from where it
-                // stopped.
-                let limit = st.base.map_or(usize::MAX, |b0| (2 * b0).max(20));
+                // (at least 20, and 20 when that is unknown: after a failure); past that it is
+                // refactored and GMRES goes on from where it stopped. (A stale factor that
+                // was taken for a fresh one ran GMRES to its 2,000-iteration cap before the
+                // sparse-LU fallback, every Newton iteration after a first failure.)
+                let limit = if fresh {
+                    usize::MAX
+                } else {
+                    st.base.map_or(20, |b0| (2 * b0).max(20))
+                };
                 let mut spent = 0;
                 let info = match st.gmres.solve_limited(&op, &st.ilu, &rhs, b, limit) {
                     Ok(info) => info,
-                    Err(IgaError::NoConvergence { iterations, .. }) if st.base.is_some() => {
+                    Err(IgaError::NoConvergence { iterations, .. }) if !fresh => {
                         spent = iterations;
-                        refactor_timed(
+                        if let Err(e) = refactor_timed(
                             &mut st.ilu,
                             &st.csr,
                             &mut self.preconditioner_seconds,
                             &mut self.factorizations,
-                        )?;
-                        st.base = None;
+                        ) {
+                            self.factor = Factor::None;
+                            return self.direct_fallback(k, rank_one, &rhs, b, e);
+                        }
+                        fresh = true;
                         if b.iter().any(|v| !v.is_finite()) {
                             b.iter_mut().for_each(|v| *v = 0.0);
                         }
                         match st.gmres.solve(&op, &st.ilu, &rhs, b) {
                             Ok(info) => info,
-                            Err(e) => return self.direct_fallback(k, rank_one, &rhs, b, e),
+                            Err(e) => {
+                                st.base = None;
+                                return self.direct_fallback(k, rank_one, &rhs, b, e);
+                            }
                         }
                     }
-                    Err(e) => return self.direct_fallback(k, rank_one, &rhs, b, e),
+                    Err(e) => {
+                        st.base = None;
+                        return self.direct_fallback(k, rank_one, &rhs, b, e);
+                    }
                 };
-                if st.base.is_none() {
+                if fresh {
                     st.base = Some(info.iterations);
                 }
                 Ok(Some(info.iterations + spent))
@@ -1691,7 +1758,7 @@ impl FluidSolver {
         b: &mut [f64],
         err: IgaError,
     ) -> Result<Option<usize>, FluidError> {
-        if rhs.len() > DIRECT_FALLBACK_DOFS {
+        if rhs.len() > DIRECT_FALLBACK_DOFS || !self.direct_fallback {
             return Err(err.into());
         }
         let lu = SparseLu::new(k)?;
@@ -1788,6 +1855,74 @@ fn woodbury(lu: &SparseLu, terms: &[(f64, Vec<f64>)], b: &mut [f64]) {
         for (bi, zi) in b.iter_mut().zip(zj) {
             *bi -= wj * zi;
         }
+    }
+}
+
+/// The fluid's residual and tangent within one Newton solve, for the driver.
+struct FluidSystem<'s, L> {
+    solver: &'s mut FluidSolver,
+    /// The tangent (taken from the solver for the solve).
+    matrix: SparseMatrix,
+    /// The outlets' rank-one tangent terms of the last evaluation.
+    rank_one: Vec<(f64, Vec<f64>)>,
+    /// The residual on the Dirichlet dofs (the boundary reactions) of the last evaluation.
+    reaction: Vec<f64>,
+    fixed: Vec<usize>,
+    zeros: Vec<f64>,
+    levels: L,
+    linear: LinearSolver,
+    info: NewtonInfo,
+}
+
+impl<L: Fn(&[f64]) -> Levels> NonlinearSystem for FluidSystem<'_, L> {
+    type Error = FluidError;
+
+    fn residual_len(&self) -> usize {
+        self.reaction.len()
+    }
+
+    /// R at the levels of `x`; the rows of Dirichlet dofs are kept as reactions and zeroed.
+    fn residual(&mut self, x: &[f64], r: &mut [f64], tangent: bool) -> Result<f64, FluidError> {
+        let t0 = Instant::now();
+        let lv = (self.levels)(x);
+        self.rank_one = self
+            .solver
+            .residual(&lv, tangent.then_some(&mut self.matrix), r)?;
+        for &k in &self.fixed {
+            self.reaction[k] = r[k];
+            r[k] = 0.0;
+        }
+        self.info.assembly_seconds += t0.elapsed().as_secs_f64();
+        Ok(0.0)
+    }
+
+    fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), FluidError> {
+        let t1 = Instant::now();
+        for (d, v) in dx.iter_mut().zip(r) {
+            *d = -v;
+        }
+        apply_dirichlet(&mut self.matrix, dx, &self.fixed, &self.zeros);
+        for (_, c) in &mut self.rank_one {
+            for &k in &self.fixed {
+                c[k] = 0.0;
+            }
+        }
+        let lin = self
+            .solver
+            .solve_linear(&self.matrix, &self.rank_one, dx, self.linear)?;
+        if let Some(k) = lin {
+            self.info.linear_iterations.push(k);
+        }
+        if std::env::var_os("VALSALVA_FLUID_DEBUG").is_some() {
+            eprintln!(
+                "newton {}: |R| {:e}, linear {lin:?}, t {:.3}",
+                self.info.linear_iterations.len(),
+                self.norm(r),
+                t1.elapsed().as_secs_f64()
+            );
+        }
+        self.info.solve_seconds += t1.elapsed().as_secs_f64();
+        Ok(())
     }
 }
 

@@ -12,7 +12,8 @@
 //! | domains | [`multipatch`] | patches joined C⁰ across checked interfaces, global numbering, named boundaries and regions, O-grid cylinder (with wall), ring tube, box |
 //! | quadrature | [`quadrature`] | Gauss–Legendre rules |
 //! | assembly | [`assembly`] | elements, basis and geometry at quadrature points (volume and face), the [`assembly::Kernel`] trait, pattern once, serial and coloured-parallel assembly, Dirichlet elimination, L²-projected boundary data, error norms, example kernels |
-//! | solve | [`solve`], [`krylov`] | sparse Cholesky/LU with reused symbolic analysis; restarted right-preconditioned GMRES with ILU(0)/Jacobi, Params/Info/Error |
+//! | solve | [`solve`], [`krylov`], [`stale`] | sparse Cholesky/LU with reused symbolic analysis; restarted right-preconditioned GMRES with ILU(0)/Jacobi, Params/Info/Error; the stale-factor policy (an earlier tangent's factor preconditions GMRES, refreshed when it slows) |
+//! | nonlinear | [`newton`] | the one Newton driver (Armijo or growth line search, Params/Info/Error) and the static load path that cuts failed increments |
 //! | search | [`locate`] | physical point → (patch, ξ) in a deformed volume |
 //! | motion | [`mesh_motion`] | control-point displacement from the boundary's by Jacobian-stiffened linear elastostatics, factored once (ALE mesh motion, morphing) |
 //! | output | [`output`] | fields sampled on a tessellation of each element, HDF5 + XDMF for ParaView |
@@ -76,9 +77,11 @@ pub mod krylov;
 pub mod locate;
 pub mod mesh_motion;
 pub mod multipatch;
+pub mod newton;
 pub mod output;
 pub mod quadrature;
 pub mod solve;
+pub mod stale;
 pub mod surface;
 pub mod volume;
 

@@ -3,7 +3,22 @@
 
 use std::process::ExitCode;
 
-/// One checked quantity.
+/// How a row came out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Within its tolerance and its regression guard.
+    Pass,
+    /// Outside one of them.
+    Fail,
+    /// Only reported: no tolerance is asserted.
+    Reported,
+}
+
+/// One checked quantity: a value against its reference, judged by the tolerance the reference
+/// comes with (published, or derived and stated) and by a regression guard, the accuracy the
+/// row reached when it was written times about 3, so that a change that makes a result ten
+/// times worse fails even where the published tolerance is loose.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Check {
     /// Check name.
@@ -12,39 +27,26 @@ pub struct Check {
     pub quantity: String,
     /// Measured value.
     pub computed: f64,
-    /// Reference value.
+    /// Reference value (for an at-most row: the limit).
     pub reference: f64,
-    /// Error measure: relative, or absolute when the reference is 0.
+    /// |computed − reference| / |reference|, absolute when the reference is 0; for an
+    /// at-most row (computed − reference)/|reference|.
     pub error: f64,
-    /// Largest accepted error (∞ for a row that is reported, not asserted; JSON `null`).
-    #[serde(with = "unbounded")]
-    pub tolerance: f64,
-    /// Within tolerance.
-    pub pass: bool,
-}
-
-/// An f64 whose infinity travels as JSON `null` (which JSON has no number for).
-mod unbounded {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
-        }
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
-    }
+    /// Largest accepted error (`None`: a reported row; 0 for an at-most row).
+    pub tolerance: Option<f64>,
+    /// The regression guard on the error, if the row has one.
+    pub guard: Option<f64>,
+    /// How it came out.
+    pub status: Status,
 }
 
 impl Check {
-    /// A row: the error is relative to `reference` (absolute when it is 0).
+    /// A row that passes when the error against `reference` (relative, absolute when the
+    /// reference is 0) is at most `tolerance`; an infinite tolerance makes it a
+    /// [reported](Self::reported) row.
     pub fn new(
         case: &str,
-        quantity: String,
+        quantity: impl Into<String>,
         computed: f64,
         reference: f64,
         tolerance: f64,
@@ -54,15 +56,85 @@ impl Check {
         } else {
             ((computed - reference) / reference).abs()
         };
-        Self {
+        let reported = tolerance.is_infinite();
+        let mut c = Self {
             case: case.into(),
-            quantity,
+            quantity: quantity.into(),
             computed,
             reference,
             error,
-            tolerance,
-            pass: error <= tolerance,
+            tolerance: (!reported).then_some(tolerance),
+            guard: None,
+            status: if reported {
+                Status::Reported
+            } else {
+                Status::Pass
+            },
+        };
+        c.judge();
+        c
+    }
+
+    /// A row that passes when `computed ≤ limit` (an iteration count, a leak).
+    pub fn at_most(case: &str, quantity: impl Into<String>, computed: f64, limit: f64) -> Self {
+        let mut c = Self::new(case, quantity, computed, limit, 0.0);
+        c.error = (computed - limit) / limit.abs().max(f64::MIN_POSITIVE);
+        c.judge();
+        c
+    }
+
+    /// A row that is reported against `reference`, not asserted.
+    pub fn reported(
+        case: &str,
+        quantity: impl Into<String>,
+        computed: f64,
+        reference: f64,
+    ) -> Self {
+        Self::new(case, quantity, computed, reference, f64::INFINITY)
+    }
+
+    fn judge(&mut self) {
+        if self.status == Status::Reported {
+            return;
         }
+        // (An at-most row's error is ≤ 0 when it holds.)
+        let ok = self.tolerance.is_none_or(|t| self.error <= t)
+            && self.guard.is_none_or(|g| self.error.abs() <= g);
+        self.status = if ok { Status::Pass } else { Status::Fail };
+    }
+
+    /// Adds the regression guard: |error| must also stay at most `guard` (about 3 × the error
+    /// reached when the row was written).
+    pub fn guard(mut self, guard: f64) -> Self {
+        self.guard = Some(guard);
+        self.judge();
+        self
+    }
+
+    /// Not failed (passed, or only reported).
+    pub fn pass(&self) -> bool {
+        self.status != Status::Fail
+    }
+
+    /// The row as one line of the table: case, quantity, computed, reference, error,
+    /// tolerance (`-` for a reported row), guard, and `pass`, `FAIL` or `reported`.
+    pub fn line(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1e}"));
+        format!(
+            "{:<14} {:<72} {:>14.6e} {:>14.6e} {:>10.3e} {:>8} {:>8} {}",
+            self.case,
+            self.quantity,
+            self.computed,
+            self.reference,
+            self.error,
+            opt(self.tolerance),
+            opt(self.guard),
+            match self.status {
+                Status::Pass => "pass",
+                Status::Fail => "FAIL",
+                Status::Reported => "reported",
+            }
+        )
     }
 }
 
@@ -98,21 +170,12 @@ pub fn main<E: std::fmt::Display>(
             }
         }
     }
-    failed |= rows.iter().any(|r| !r.pass);
+    failed |= rows.iter().any(|r| !r.pass());
     if json {
         println!("{}", serde_json::to_string(&rows).expect("rows serialize"));
     } else {
         for r in &rows {
-            println!(
-                "{:<12} {:<70} {:>14.6e} {:>14.6e} {:>10.3e} {:>9.1e} {}",
-                r.case,
-                r.quantity,
-                r.computed,
-                r.reference,
-                r.error,
-                r.tolerance,
-                if r.pass { "pass" } else { "FAIL" }
-            );
+            println!("{}", r.line());
         }
     }
     if failed {
@@ -127,14 +190,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_reported_row_round_trips_through_json() {
-        let rows = vec![
-            Check::new("c", "asserted".into(), 1.01, 1.0, 0.02),
-            Check::new("c", "reported".into(), 3.0, 1.0, f64::INFINITY),
-        ];
+    fn rows_are_judged_by_tolerance_and_guard_and_reported_rows_are_not_passes() {
+        let a = Check::new("c", "asserted", 1.01, 1.0, 0.02);
+        assert_eq!(a.status, Status::Pass);
+        // Within the published 2 % but ten times worse than the 0.1 % reached: fails.
+        let b = Check::new("c", "regressed", 1.01, 1.0, 0.02).guard(3e-3);
+        assert_eq!(b.status, Status::Fail);
+        let c = Check::reported("c", "reported", 3.0, 1.0);
+        assert_eq!(c.status, Status::Reported);
+        assert!(c.pass() && c.line().ends_with("reported"));
+        let d = Check::at_most("c", "iterations", 8.56, 8.6);
+        assert_eq!(d.status, Status::Pass);
+        assert_eq!(
+            Check::at_most("c", "iterations", 9.0, 8.6).status,
+            Status::Fail
+        );
+        let rows = vec![a, b, c, d];
         let text = serde_json::to_string(&rows).unwrap();
+        assert!(text.contains("\"status\":\"reported\"") && text.contains("\"tolerance\":null"));
         let back: Vec<Check> = serde_json::from_str(&text).unwrap();
         assert_eq!(back, rows);
-        assert!(back[1].pass && back[1].tolerance.is_infinite());
     }
 }

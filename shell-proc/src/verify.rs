@@ -450,7 +450,7 @@ fn plate_vibration(quick: bool) -> Result<Vec<Check>, ShellError> {
         .fold(0.0, f64::max);
     rows.push(Check::new(
         "plate-vibration",
-        "max relative energy drift over 1,000 steps, ρ∞ = 1".into(),
+        "max relative energy drift over 1,000 steps, ρ∞ = 1",
         drift,
         0.0,
         1e-6,
@@ -571,7 +571,7 @@ fn sphere_inflation(quick: bool) -> Result<Vec<Check>, ShellError> {
     let pmax = ps.iter().fold(0.0f64, |m, x| m.max(*x));
     rows.push(Check::new(
         "sphere-inflation",
-        "limit pressure max p along the path (λ = 7^(1/6) on it)".into(),
+        "limit pressure max p along the path (λ = 7^(1/6) on it)",
         pmax,
         analytic(7f64.powf(1.0 / 6.0)),
         0.005,

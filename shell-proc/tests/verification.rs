@@ -4,11 +4,8 @@ fn assert_check(name: &str) {
     let rows = shell_proc::verify::run(name, true).unwrap();
     assert!(!rows.is_empty());
     for r in &rows {
-        eprintln!(
-            "{} {}: {:.6e} vs {:.6e} ({:.2e})",
-            r.case, r.quantity, r.computed, r.reference, r.error
-        );
-        assert!(r.pass, "{r:?}");
+        eprintln!("{}", r.line());
+        assert!(r.pass(), "{}", r.line());
     }
 }
 

@@ -9,17 +9,10 @@ fn assert_check(name: &str) {
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     assert!(!rows.is_empty());
     for r in &rows {
-        eprintln!(
-            "{} | {} | {:.6e} vs {:.6e} (err {:.2e}, tol {:.2e})",
-            r.case, r.quantity, r.computed, r.reference, r.rel_error, r.tolerance
-        );
+        eprintln!("{}", r.line());
     }
     for r in &rows {
-        assert!(
-            r.pass,
-            "{}: {}: computed {} against {} (error {:.3e} > {:.3e})",
-            r.case, r.quantity, r.computed, r.reference, r.rel_error, r.tolerance
-        );
+        assert!(r.pass(), "{}", r.line());
     }
 }
 
@@ -61,8 +54,8 @@ fn artery_checks_run_through_the_artery_program() {
     let rows = coupler::verify::check("artery-lame", true, &verify_setup("artery-lame")).unwrap();
     assert_eq!(rows.len(), 3, "u_r(a), u_r(b), σ_θθ(a)");
     for r in &rows {
-        assert!(r.case == "artery-lame" && r.pass, "{r:?}");
-        assert!(r.rel_error < r.tolerance, "{r:?}");
+        assert!(r.case == "artery-lame" && r.pass(), "{r:?}");
+        assert!(r.error < r.tolerance.unwrap(), "{r:?}");
     }
 }
 
@@ -77,9 +70,9 @@ fn shell_checks_run_through_the_shell_program() {
     .unwrap();
     assert_eq!(rows.len(), 2, "two meshes in the quick version");
     for r in &rows {
-        assert!(r.case == "shell-scordelis-lo" && r.pass, "{r:?}");
+        assert!(r.case == "shell-scordelis-lo" && r.pass(), "{r:?}");
         assert!(
-            (r.reference - 0.3006).abs() < 1e-12 && r.rel_error < 0.01,
+            (r.reference - 0.3006).abs() < 1e-12 && r.error < 0.01,
             "{r:?}"
         );
     }

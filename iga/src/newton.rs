@@ -1,0 +1,431 @@
+//! The one Newton driver of valsalva's solvers (the wall, the leaflets, the fluid), with a line
+//! search, and the static load path that cuts its increment when Newton fails.
+//!
+//! For a residual r(x) = 0 with tangent J = ∂r/∂x, iteration k solves J(xₖ) Δx = −r(xₖ) and
+//! sets xₖ₊₁ = xₖ + α Δx. The step length α starts at 1 and is halved (at most
+//! [`LineSearch`]'s `max_halvings` times) while the trial is refused:
+//! - [`LineSearch::Armijo`]: unless ‖r(xₖ + α Δx)‖ ≤ (1 − c α) ‖r(xₖ)‖ (sufficient decrease;
+//!   a full Newton step passes near the solution, so quadratic convergence is kept);
+//! - [`LineSearch::Growth`]: only if the residual grew by more than `factor`;
+//! - always, when the system calls the trial inadmissible (an inverted element, an overflow:
+//!   [`NonlinearSystem::recoverable`]).
+//!
+//! Convergence: ‖r(xₖ)‖ ≤ rtol · max(‖r(x₀)‖, s) + atol, s the load scale the system reports
+//! (e.g. ‖f_ext‖), after at least `min_iterations` corrections; or the correction is below
+//! `dtol` ‖x‖; or, with `floor` > 0, the residual has fallen by `floor` and stopped falling
+//! (the round-off floor that a good predictor can put below rtol ‖r₀‖).
+//!
+//! [`LoadPath`] applies a load in increments of a factor λ ∈ [0, 1]: an increment whose Newton
+//! solve fails is halved and retried from the last converged state; easy increments grow.
+
+/// What Newton solves: a residual, its tangent and corrections.
+pub trait NonlinearSystem {
+    /// The system's error.
+    type Error;
+
+    /// Length of the residual (may differ from that of x, e.g. with tied unknowns).
+    fn residual_len(&self) -> usize;
+
+    /// Evaluates the residual at `x` into `r` (constrained entries zero) and, when `tangent`,
+    /// the tangent for the next [`correction`](Self::correction). Returns a scale of the loads
+    /// (e.g. ‖f_ext‖) against which the relative tolerance may be taken (0: none).
+    ///
+    /// # Errors
+    /// The system's; a [recoverable](Self::recoverable) one makes the line search halve.
+    fn residual(&mut self, x: &[f64], r: &mut [f64], tangent: bool) -> Result<f64, Self::Error>;
+
+    /// Solves J Δx = −r with the tangent of the last evaluation, into `dx` (of x's length).
+    ///
+    /// # Errors
+    /// The system's (linear solver failures).
+    fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), Self::Error>;
+
+    /// Whether `e` means the trial point is inadmissible (the line search halves the step)
+    /// rather than that the solve failed. Default: never.
+    fn recoverable(&self, e: &Self::Error) -> bool {
+        let _ = e;
+        false
+    }
+
+    /// The norm of a residual (default: Euclidean).
+    fn norm(&self, r: &[f64]) -> f64 {
+        r.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+}
+
+/// How a Newton step is shortened.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LineSearch {
+    /// Full steps (inadmissible trials are still halved).
+    None,
+    /// Halve while the residual grows by more than `factor`.
+    Growth {
+        /// Growth refused, e.g. 1e3.
+        factor: f64,
+        /// Halvings at most per iteration.
+        max_halvings: usize,
+    },
+    /// Halve until ‖r(x + αΔx)‖ ≤ (1 − c α) ‖r(x)‖.
+    Armijo {
+        /// Sufficient-decrease constant, e.g. 1e-4.
+        c: f64,
+        /// Halvings at most per iteration.
+        max_halvings: usize,
+    },
+}
+
+impl LineSearch {
+    fn max_halvings(&self) -> usize {
+        match self {
+            LineSearch::None => 10,
+            LineSearch::Growth { max_halvings, .. } | LineSearch::Armijo { max_halvings, .. } => {
+                *max_halvings
+            }
+        }
+    }
+
+    /// Whether a trial of step length `alpha` with residual `norm` after `prev` is refused.
+    fn refuses(&self, norm: f64, prev: f64, alpha: f64) -> bool {
+        match self {
+            LineSearch::None => false,
+            LineSearch::Growth { factor, .. } => norm > factor * prev.max(1e-300),
+            // (A NaN norm is refused too.)
+            LineSearch::Armijo { c, .. } => norm.is_nan() || norm > (1.0 - c * alpha) * prev,
+        }
+    }
+}
+
+/// Parameters of [`solve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NewtonParams {
+    /// Corrections at most.
+    pub max_iterations: usize,
+    /// Relative tolerance on the residual.
+    pub rtol: f64,
+    /// Absolute tolerance on the residual.
+    pub atol: f64,
+    /// Stop when ‖Δx‖ ≤ dtol ‖x‖ after the first correction (0: never).
+    pub dtol: f64,
+    /// Corrections before the residual test counts.
+    pub min_iterations: usize,
+    /// Round-off floor: stop from iteration 2 on when ‖r‖ ≤ floor · ‖r₀‖ and it fell by less
+    /// than half in the last iteration (0: never).
+    pub floor: f64,
+    /// The line search.
+    pub line_search: LineSearch,
+}
+
+impl Default for NewtonParams {
+    /// 25 corrections, rtol 1e-9, the Armijo line search.
+    fn default() -> Self {
+        Self {
+            max_iterations: 25,
+            rtol: 1e-9,
+            atol: 0.0,
+            dtol: 0.0,
+            min_iterations: 0,
+            floor: 0.0,
+            line_search: LineSearch::Armijo {
+                c: 1e-4,
+                max_halvings: 8,
+            },
+        }
+    }
+}
+
+/// What a Newton solve did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NewtonInfo {
+    /// ‖r‖ at every accepted iterate (the first is the start's).
+    pub residuals: Vec<f64>,
+    /// Corrections taken.
+    pub iterations: usize,
+    /// Step halvings of the line search, in all.
+    pub halvings: usize,
+}
+
+/// Why Newton stopped without converging.
+#[derive(Debug)]
+pub enum NewtonError<E> {
+    /// No convergence within the iterations, or a residual that is not finite.
+    NoConvergence {
+        /// Corrections taken.
+        iterations: usize,
+        /// ‖r‖ at every accepted iterate.
+        residuals: Vec<f64>,
+        /// What happened.
+        detail: String,
+    },
+    /// The system failed.
+    System(E),
+}
+
+impl<E> From<E> for NewtonError<E> {
+    fn from(e: E) -> Self {
+        NewtonError::System(e)
+    }
+}
+
+/// Newton's method on `sys` from `x` (updated in place). See the [module docs](self).
+///
+/// # Errors
+/// [`NewtonError::NoConvergence`] with the residual history; [`NewtonError::System`].
+pub fn solve<S: NonlinearSystem>(
+    sys: &mut S,
+    x: &mut [f64],
+    params: &NewtonParams,
+) -> Result<NewtonInfo, NewtonError<S::Error>> {
+    let mut r = vec![0.0; sys.residual_len()];
+    let mut dx = vec![0.0; x.len()];
+    let mut info = NewtonInfo::default();
+    let (mut reference, mut r0) = (0.0, 0.0);
+    let max_halvings = params.line_search.max_halvings();
+    for it in 0..=params.max_iterations {
+        let tangent = it < params.max_iterations;
+        let prev = info.residuals.last().copied();
+        // Evaluate the trial; halve the step while the line search refuses it.
+        let (mut alpha, mut halvings) = (1.0, 0);
+        let (norm, scale) = loop {
+            let searching = it > 0 && tangent && halvings < max_halvings;
+            match sys.residual(x, &mut r, tangent) {
+                Ok(scale) => {
+                    let norm = sys.norm(&r);
+                    let refused = prev.is_some_and(|p| {
+                        !norm.is_finite() || params.line_search.refuses(norm, p, alpha)
+                    });
+                    if !(searching && refused) {
+                        break (norm, scale);
+                    }
+                }
+                Err(e) if searching && sys.recoverable(&e) => {}
+                Err(e) => return Err(NewtonError::System(e)),
+            }
+            alpha *= 0.5;
+            for (xi, d) in x.iter_mut().zip(dx.iter_mut()) {
+                *d *= 0.5;
+                *xi -= *d;
+            }
+            halvings += 1;
+            info.halvings += 1;
+        };
+        info.residuals.push(norm);
+        if !norm.is_finite() {
+            return Err(NewtonError::NoConvergence {
+                iterations: it,
+                residuals: info.residuals,
+                detail: "the residual is not finite".into(),
+            });
+        }
+        if it == 0 {
+            r0 = norm;
+            reference = norm.max(scale);
+        }
+        if it >= params.min_iterations && norm <= params.rtol * reference + params.atol {
+            return Ok(info);
+        }
+        if params.floor > 0.0
+            && it >= 2
+            && norm <= params.floor * r0
+            && norm > 0.5 * info.residuals[it - 1]
+        {
+            return Ok(info);
+        }
+        if it == params.max_iterations {
+            break;
+        }
+        sys.correction(&r, &mut dx)?;
+        info.iterations += 1;
+        let (mut dn, mut xn) = (0.0, 0.0);
+        for (xi, d) in x.iter_mut().zip(&dx) {
+            *xi += d;
+            dn += d * d;
+            xn += *xi * *xi;
+        }
+        if params.dtol > 0.0 && it > 0 && dn.sqrt() <= params.dtol * xn.sqrt() {
+            return Ok(info);
+        }
+    }
+    Err(NewtonError::NoConvergence {
+        iterations: params.max_iterations,
+        residuals: info.residuals,
+        detail: format!(
+            "no convergence to rtol {:.1e} / atol {:.1e} in {} iterations",
+            params.rtol, params.atol, params.max_iterations
+        ),
+    })
+}
+
+/// Parameters of a [`LoadPath`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoadPathParams {
+    /// The first increment of the load factor.
+    pub first: f64,
+    /// The smallest increment before the path gives up.
+    pub min: f64,
+    /// The largest increment.
+    pub max: f64,
+    /// An increment that converged in at most this many iterations makes the next one twice
+    /// as large.
+    pub easy: usize,
+}
+
+impl Default for LoadPathParams {
+    fn default() -> Self {
+        Self {
+            first: 0.1,
+            min: 1e-4,
+            max: 0.25,
+            easy: 4,
+        }
+    }
+}
+
+/// What a load path did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LoadPathInfo {
+    /// The load factors reached, in order.
+    pub factors: Vec<f64>,
+    /// Newton iterations per converged increment.
+    pub iterations: Vec<usize>,
+    /// Increments that failed and were halved.
+    pub cuts: usize,
+}
+
+/// A static load applied in increments of a factor λ from 0 to 1.
+pub struct LoadPath {
+    /// Its parameters.
+    pub params: LoadPathParams,
+}
+
+impl LoadPath {
+    /// Drives `x` from the solution at λ = 0 to λ = 1: `solve(λ, x)` runs Newton at the load
+    /// factor λ from the state in `x` (changing it). A failed solve restores the last
+    /// converged x and halves the increment; `on_step(λ, x)` sees every converged state.
+    ///
+    /// # Errors
+    /// The last failure, when the increment falls below `params.min`, with λ reached.
+    pub fn run<E>(
+        &self,
+        x: &mut Vec<f64>,
+        mut solve: impl FnMut(f64, &mut [f64]) -> Result<NewtonInfo, E>,
+        mut on_step: impl FnMut(f64, &[f64]),
+    ) -> Result<LoadPathInfo, (E, f64)> {
+        let p = self.params;
+        let (mut lambda, mut inc) = (0.0f64, p.first.min(p.max));
+        let mut info = LoadPathInfo::default();
+        let mut last = x.clone();
+        while lambda < 1.0 {
+            let target = (lambda + inc).min(1.0);
+            match solve(target, x) {
+                Ok(n) => {
+                    lambda = target;
+                    last.clone_from(x);
+                    info.factors.push(lambda);
+                    info.iterations.push(n.iterations);
+                    on_step(lambda, x);
+                    if n.iterations <= p.easy {
+                        inc = (2.0 * inc).min(p.max);
+                    }
+                }
+                Err(e) => {
+                    x.clone_from(&last);
+                    info.cuts += 1;
+                    inc *= 0.5;
+                    if inc < p.min {
+                        return Err((e, lambda));
+                    }
+                }
+            }
+        }
+        Ok(info)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// r(x) = atan(x): Newton's full steps diverge from |x₀| > 1.39; the line search converges.
+    struct Atan;
+
+    impl NonlinearSystem for Atan {
+        type Error = String;
+        fn residual_len(&self) -> usize {
+            1
+        }
+        fn residual(&mut self, x: &[f64], r: &mut [f64], _: bool) -> Result<f64, String> {
+            r[0] = x[0].atan();
+            Ok(0.0)
+        }
+        fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), String> {
+            // J = 1/(1 + x²) at the x whose residual is r.
+            let x = r[0].tan();
+            dx[0] = -r[0] * (1.0 + x * x);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn armijo_converges_where_full_steps_diverge() {
+        let full = NewtonParams {
+            line_search: LineSearch::None,
+            max_iterations: 20,
+            ..NewtonParams::default()
+        };
+        let mut x = [3.0];
+        match solve(&mut Atan, &mut x, &full) {
+            Err(NewtonError::NoConvergence { residuals, .. }) => {
+                // The residual approaches ±π/2 (|x| grows without bound).
+                assert!(residuals.last().unwrap().abs() > 1.5, "{residuals:?}");
+            }
+            other => panic!("{other:?}"),
+        }
+        let mut x = [3.0];
+        let info = solve(&mut Atan, &mut x, &NewtonParams::default()).unwrap();
+        assert!(x[0].abs() < 1e-8, "{x:?}");
+        assert!(info.halvings >= 1 && info.iterations <= 10, "{info:?}");
+        // From nearby, full steps: quadratic convergence, no halving.
+        let mut x = [0.5];
+        let info = solve(&mut Atan, &mut x, &NewtonParams::default()).unwrap();
+        assert_eq!(info.halvings, 0);
+        assert!(info.iterations <= 5, "{info:?}");
+    }
+
+    /// x² = λ·4 with a solve that refuses increments larger than 0.3 (as Newton does when a
+    /// load step is too large): the path halves and reaches λ = 1.
+    #[test]
+    fn load_path_cuts_failed_increments() {
+        let path = LoadPath {
+            params: LoadPathParams {
+                first: 0.5,
+                max: 1.0,
+                ..LoadPathParams::default()
+            },
+        };
+        let mut last = 0.0;
+        let mut x = vec![1.0];
+        let mut seen = Vec::new();
+        let info = path
+            .run(
+                &mut x,
+                |l, x| {
+                    if l - last > 0.3 {
+                        return Err("too far");
+                    }
+                    last = l;
+                    x[0] = (1.0 + 3.0 * l).sqrt();
+                    Ok(NewtonInfo {
+                        iterations: 2,
+                        ..NewtonInfo::default()
+                    })
+                },
+                |l, _| seen.push(l),
+            )
+            .unwrap();
+        assert_eq!(x[0], 2.0);
+        assert_eq!(*info.factors.last().unwrap(), 1.0);
+        assert!(info.cuts >= 1);
+        assert!(info.factors.windows(2).all(|w| w[1] - w[0] <= 0.3 + 1e-15));
+        assert_eq!(seen, info.factors);
+    }
+}

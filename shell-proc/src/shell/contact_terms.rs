@@ -1,0 +1,325 @@
+//! Contact between the leaflets in the shell's system: the pairs found by [`crate::contact`],
+//! their residual and tangent terms, the pattern they grow, and the coaptation area.
+
+use super::*;
+
+impl Shell {
+    /// Switches leaflet–leaflet contact on (or off with `None`).
+    ///
+    /// # Errors
+    /// A radius or stiffness that is not positive, a negative exclusion distance.
+    pub fn set_contact(&mut self, contact: Option<ContactParams>) -> Result<(), ShellError> {
+        if let Some(c) = &contact {
+            for (name, v, ok) in [
+                ("contact.radius", c.radius, c.radius > 0.0),
+                ("contact.stiffness", c.stiffness, c.stiffness > 0.0),
+                ("contact.exclude", c.exclude, c.exclude >= 0.0),
+            ] {
+                if !(ok && v.is_finite()) {
+                    return Err(ShellError::param(
+                        name,
+                        format!("must be positive, got {v}"),
+                    ));
+                }
+            }
+        }
+        self.contact = contact;
+        Ok(())
+    }
+
+    /// The active contact pairs of the last residual evaluation.
+    pub fn contact_pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// Coaptation area per patch: the area weights of its quadrature points in contact at the
+    /// last residual evaluation (cm²).
+    pub fn contact_area(&self) -> Vec<f64> {
+        let mut on = vec![false; self.qps.len()];
+        for p in &self.pairs {
+            on[p.a] = true;
+            on[p.b] = true;
+        }
+        let mut area = vec![0.0; self.patches.len()];
+        for (q, &c) in on.iter().enumerate() {
+            if c {
+                let qp = &self.qps[q];
+                area[self.elements[self.qp_elem[q]].patch] += qp.w * qp.reference.area;
+            }
+        }
+        area
+    }
+
+    /// Coaptation area per patch measured against the surfaces (cm², reference area): the
+    /// area weights of the quadrature points within r_c of another patch's midsurface at `u`
+    /// ([`crate::contact::near_surface`]; a point's cell reaches √(current area weight)/√2 from
+    /// it, the half-diagonal of a square of its area, so no point inside a surface is missed
+    /// and at most that band leaks past its edges: an O(h) error). The same
+    /// quantity as [`contact_area`](Self::contact_area) in the limit, but without its
+    /// dependence on how densely the *other* surface is sampled. Zeros without contact.
+    pub fn coaptation_area(&self, u: &[f64]) -> Vec<f64> {
+        let mut area = vec![0.0; self.patches.len()];
+        let Some(cp) = self.contact else {
+            return area;
+        };
+        let x = self.quadrature_positions(u);
+        let (normals, w) = self.quadrature_normals(u);
+        let cell: Vec<f64> = w
+            .iter()
+            .map(|w| w.sqrt() * std::f64::consts::FRAC_1_SQRT_2)
+            .collect();
+        let on =
+            crate::contact::near_surface(&x, &normals, &cell, &self.qp_patch, &self.qp_ref, &cp);
+        for (q, &c) in on.iter().enumerate() {
+            if c {
+                let qp = &self.qps[q];
+                area[self.elements[self.qp_elem[q]].patch] += qp.w * qp.reference.area;
+            }
+        }
+        area
+    }
+
+    /// 1 at the quadrature points in contact at the last residual evaluation, else 0.
+    pub fn contact_status(&self) -> Vec<f64> {
+        let mut on = vec![0.0; self.qps.len()];
+        for p in &self.pairs {
+            on[p.a] = 1.0;
+            on[p.b] = 1.0;
+        }
+        on
+    }
+
+    /// Rebuilds the pattern (elements and the coupled element pairs), the scatter maps, the
+    /// mass matrix, and forgets the factorization.
+    pub(super) fn rebuild_pattern(&mut self) {
+        let pair_lists: Vec<Vec<usize>> = self
+            .coupled
+            .iter()
+            .map(|&(a, b)| {
+                [
+                    self.elements[a].dofs.as_slice(),
+                    self.elements[b].dofs.as_slice(),
+                ]
+                .concat()
+            })
+            .collect();
+        let pattern = pattern_from_lists(
+            self.num_dofs,
+            1,
+            self.elements
+                .iter()
+                .map(|e| e.dofs.as_slice())
+                .chain(pair_lists.iter().map(Vec::as_slice)),
+        );
+        for el in &mut self.elements {
+            el.map = scatter_map(&pattern, &el.dofs);
+        }
+        self.k = SparseMatrix::zeros(pattern.clone());
+        self.mass = SparseMatrix::zeros(pattern.clone());
+        self.pattern = pattern;
+        self.contact_maps.clear();
+        self.lu.pattern_changed();
+        self.assemble_mass();
+    }
+
+    /// Finds the contact pairs at `u` (into `self.pairs`); returns the quadrature-point
+    /// positions.
+    pub(super) fn search_contact(&mut self, u: &[f64], cp: &ContactParams) -> Vec<V3> {
+        let x = self.quadrature_positions(u);
+        self.pairs = find_pairs(&x, &self.qp_patch, &self.qp_ref, cp);
+        x
+    }
+
+    /// The contact pairs at `u` (what [`contact_area`](Self::contact_area) and
+    /// [`contact_status`](Self::contact_status) report), without assembling anything.
+    pub fn update_contact(&mut self, u: &[f64]) {
+        match self.contact {
+            Some(cp) => {
+                self.search_contact(u, &cp);
+            }
+            None => self.pairs.clear(),
+        }
+    }
+
+    /// Contact: finds the pairs, grows the pattern if needed, adds Ψ's gradient (and Hessian)
+    /// into `r` (and `self.k`). Returns Ψ.
+    pub(super) fn add_contact(&mut self, u: &[f64], tangent: bool, r: &mut [f64]) -> f64 {
+        let Some(cp) = self.contact else {
+            self.pairs.clear();
+            return 0.0;
+        };
+        let x = self.search_contact(u, &cp);
+        if tangent {
+            let before = self.coupled.len();
+            for p in &self.pairs {
+                let (ea, eb) = (self.qp_elem[p.a], self.qp_elem[p.b]);
+                self.coupled.insert((ea.min(eb), ea.max(eb)));
+            }
+            if self.coupled.len() != before {
+                // The caller assembled into the old pattern: redo its values in the new one.
+                let old = std::mem::replace(&mut self.k, SparseMatrix::zeros(self.pattern.clone()));
+                self.rebuild_pattern();
+                let (op, ov) = (old.pattern().clone(), old.values().to_vec());
+                let (cp_old, ri_old) = (op.col_ptr(), op.row_idx());
+                let (cp_new, ri_new) = (
+                    self.pattern.col_ptr().to_vec(),
+                    self.pattern.row_idx().to_vec(),
+                );
+                let vals = self.k.values_mut();
+                for j in 0..self.num_dofs {
+                    let rows = &ri_new[cp_new[j]..cp_new[j + 1]];
+                    for k in cp_old[j]..cp_old[j + 1] {
+                        let pos = rows
+                            .binary_search(&ri_old[k])
+                            .expect("the pattern only grows");
+                        vals[cp_new[j] + pos] += ov[k];
+                    }
+                }
+            }
+        }
+        let mut psi = 0.0;
+        // Per element pair (e_A, e_B): for each of its A points the sum of H over the pair's
+        // partners (the AA block is R_A R_Aᵀ ⊗ ΣH) and −Σ R_B ⊗ H (the AB block is R_A ⊗ that);
+        // for each B point ΣH (the BB block). One outer product per point instead of per pair.
+        type M3 = [[f64; 3]; 3];
+        struct Group {
+            /// A point → (Σ H, −Σ R_B ⊗ H per node of e_B).
+            a: BTreeMap<usize, (M3, Vec<M3>)>,
+            /// B point → Σ H.
+            b: BTreeMap<usize, M3>,
+        }
+        let mut groups: BTreeMap<(usize, usize), Group> = BTreeMap::new();
+        for p in &self.pairs {
+            let (qa, qb) = (&self.qps[p.a], &self.qps[p.b]);
+            let ww = qa.w * qa.reference.area * qb.w * qb.reference.area;
+            let (e, f, h) = pair_response(&x[p.a], &x[p.b], ww, &cp);
+            psi += e;
+            let (ea, eb) = (
+                &self.elements[self.qp_elem[p.a]],
+                &self.elements[self.qp_elem[p.b]],
+            );
+            // ∂Ψ/∂x_A = −f, ∂Ψ/∂x_B = +f.
+            for (el, q, sign) in [(ea, qa, -1.0), (eb, qb, 1.0)] {
+                for (a, &n) in el.nodes.iter().enumerate() {
+                    for c in 0..3 {
+                        r[self.dof_of[3 * n + c]] += sign * q.basis[0][a] * f[c];
+                    }
+                }
+            }
+            if tangent {
+                let g = groups
+                    .entry((self.qp_elem[p.a], self.qp_elem[p.b]))
+                    .or_insert_with(|| Group {
+                        a: BTreeMap::new(),
+                        b: BTreeMap::new(),
+                    });
+                let nbb = qb.basis[0].len();
+                let ga =
+                    g.a.entry(p.a)
+                        .or_insert_with(|| ([[0.0; 3]; 3], vec![[[0.0; 3]; 3]; nbb]));
+                for i in 0..3 {
+                    for j in 0..3 {
+                        ga.0[i][j] += h[i][j];
+                    }
+                }
+                for (k, rb) in qb.basis[0].iter().enumerate() {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            ga.1[k][i][j] -= rb * h[i][j];
+                        }
+                    }
+                }
+                let gb = g.b.entry(p.b).or_insert([[0.0; 3]; 3]);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        gb[i][j] += h[i][j];
+                    }
+                }
+            }
+        }
+        // The element-pair blocks, computed in parallel a chunk at a time (bounded memory),
+        // scattered serially into the shared matrix.
+        let groups: Vec<((usize, usize), Group)> = groups.into_iter().collect();
+        for &((ea, eb), _) in &groups {
+            if !self.contact_maps.contains_key(&(ea, eb)) {
+                let dofs: Vec<usize> = [
+                    self.elements[ea].dofs.as_slice(),
+                    self.elements[eb].dofs.as_slice(),
+                ]
+                .concat();
+                let map = scatter_map(&self.pattern, &dofs);
+                self.contact_maps.insert((ea, eb), map);
+            }
+        }
+        let (elements, qps) = (&self.elements, &self.qps);
+        let block = |&((ea, eb), ref g): &((usize, usize), Group)| -> Vec<f64> {
+            let (na, nbn) = (elements[ea].nodes.len(), elements[eb].nodes.len());
+            let n = 3 * (na + nbn);
+            let mut ke = vec![0.0; n * n];
+            for (qa, (hsum, cross_b)) in &g.a {
+                let ra = &qps[*qa].basis[0];
+                for a in 0..na {
+                    for b in 0..na {
+                        let s = ra[a] * ra[b];
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                ke[(3 * a + i) * n + 3 * b + j] += s * hsum[i][j];
+                            }
+                        }
+                    }
+                    for (k, m) in cross_b.iter().enumerate() {
+                        let col = 3 * (na + k);
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                let v = ra[a] * m[i][j];
+                                ke[(3 * a + i) * n + col + j] += v;
+                                // H is symmetric: the BA block is the transpose.
+                                ke[(col + j) * n + 3 * a + i] += v;
+                            }
+                        }
+                    }
+                }
+            }
+            for (qb, hsum) in &g.b {
+                let rb = &qps[*qb].basis[0];
+                for a in 0..nbn {
+                    for b in 0..nbn {
+                        let s = rb[a] * rb[b];
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                ke[(3 * (na + a) + i) * n + 3 * (na + b) + j] += s * hsum[i][j];
+                            }
+                        }
+                    }
+                }
+            }
+            ke
+        };
+        for chunk in groups.chunks(64) {
+            let blocks: Vec<Vec<f64>> = chunk.par_iter().map(block).collect();
+            let vals = self.k.values_mut();
+            for (((ea, eb), _), ke) in chunk.iter().zip(&blocks) {
+                for (k, &pos) in self.contact_maps[&(*ea, *eb)].iter().enumerate() {
+                    vals[pos] += ke[k];
+                }
+            }
+        }
+        psi
+    }
+}
+
+/// Positions in the value array of every (row a, column b) entry of a dense block over `dofs`
+/// (row-major).
+pub(super) fn scatter_map(pattern: &SymbolicSparseColMat<usize>, dofs: &[usize]) -> Vec<usize> {
+    let cp = pattern.col_ptr();
+    let ri = pattern.row_idx();
+    let n = dofs.len();
+    let mut map = vec![0; n * n];
+    for (b, &j) in dofs.iter().enumerate() {
+        let rows = &ri[cp[j]..cp[j + 1]];
+        for (a, &i) in dofs.iter().enumerate() {
+            map[a * n + b] = cp[j] + rows.binary_search(&i).expect("in the pattern");
+        }
+    }
+    map
+}

@@ -1,0 +1,359 @@
+use super::*;
+use crate::contact::ContactParams;
+use crate::material::Material;
+use crate::verify::{arc, refine, segment};
+
+fn curved_shell(material: Material, n: usize) -> Shell {
+    // A perturbed rational cylinder section, cubic: a generic curved patch.
+    let a = arc(2.0, 1.2);
+    let line = segment(1.5);
+    let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap();
+    let s = refine(s, 3, n, n);
+    let pts: Vec<V3> = s
+        .points()
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            [
+                p[0] + 0.03 * (i as f64).sin(),
+                p[1],
+                p[2] + 0.02 * (1.7 * i as f64).cos(),
+            ]
+        })
+        .collect();
+    let (ku, kv) = s.knot_vectors();
+    let s = NurbsSurface::new(ku.clone(), kv.clone(), pts, s.weights().to_vec()).unwrap();
+    Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(material, 0.05, 3),
+        1.0,
+        0.0,
+        &[Constraint::Clamped {
+            patch: "p".into(),
+            edge: "u0".into(),
+        }],
+    )
+    .unwrap()
+}
+
+/// K(u) δ against central differences (r(u + hδ) − r(u − hδ))/2h, every row within
+/// `tol` × max |K δ|; the shell must have no ties (unknowns = node components).
+fn assert_tangent_matches_fd(
+    shell: &mut Shell,
+    u: &[f64],
+    dir: &[f64],
+    loads: &Loads,
+    h: f64,
+    tol: f64,
+) {
+    let n = u.len();
+    assert_eq!(shell.num_dofs(), n, "no ties: unknown space = node space");
+    let k = shell.tangent(u, loads).unwrap().clone();
+    let pairs = shell.contact_pairs().len();
+    let up: Vec<f64> = u.iter().zip(dir).map(|(a, b)| a + h * b).collect();
+    let um: Vec<f64> = u.iter().zip(dir).map(|(a, b)| a - h * b).collect();
+    let rp = shell.residual(&up, loads).unwrap();
+    assert_eq!(
+        pairs,
+        shell.contact_pairs().len(),
+        "the active set changed under +hδ"
+    );
+    let rm = shell.residual(&um, loads).unwrap();
+    assert_eq!(
+        pairs,
+        shell.contact_pairs().len(),
+        "the active set changed under −hδ"
+    );
+    let mut kd = vec![0.0; n];
+    k.mul_vec(dir, &mut kd);
+    let scale = kd.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    for i in 0..n {
+        let fd = (rp[i] - rm[i]) / (2.0 * h);
+        assert!(
+            (fd - kd[i]).abs() <= tol * scale,
+            "row {i}: K δ {} vs FD {fd}",
+            kd[i]
+        );
+    }
+}
+
+/// K δ against central differences of the residual, with a follower pressure, at a finite
+/// displacement, for each material.
+#[test]
+fn tangent_matches_finite_differences_of_the_residual() {
+    for m in [
+        Material::st_venant_kirchhoff(1e6, 0.3).unwrap(),
+        Material::neo_hookean(4e5).unwrap(),
+        Material::fung(2.0e6, 2.0e5, 100.0).unwrap(),
+    ] {
+        let mut shell = curved_shell(m, 3);
+        let nn = shell.num_nodes();
+        let u: Vec<f64> = (0..3 * nn)
+            .map(|i| 0.01 * ((0.37 * i as f64).sin()))
+            .collect();
+        let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
+        let loads = Loads {
+            pressure: vec![3e3],
+            area_force: [10.0, -5.0, 2.0],
+            moments: vec![EdgeMoment {
+                patch: 0,
+                edges: vec![Face::new(0, true)],
+                axis: [0.0, 0.6, 0.8],
+                moment: 40.0,
+            }],
+            ..Loads::default()
+        };
+        assert_tangent_matches_fd(&mut shell, &u, &dir, &loads, 1e-6, 1e-6);
+    }
+}
+
+/// The residual is the gradient of the strain energy (no loads).
+#[test]
+fn residual_is_the_energy_gradient() {
+    let mut shell = curved_shell(Material::fung(2.0e6, 2.0e5, 100.0).unwrap(), 2);
+    let nn = shell.num_nodes();
+    let u: Vec<f64> = (0..3 * nn)
+        .map(|i| 0.02 * ((0.53 * i as f64).cos()))
+        .collect();
+    let r = shell.residual(&u, &Loads::default()).unwrap();
+    let dir: Vec<f64> = (0..3 * nn).map(|i| (0.29 * i as f64).sin()).collect();
+    let h = 1e-6;
+    let up: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
+    let um: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
+    let fd = (shell.strain_energy(&up).unwrap() - shell.strain_energy(&um).unwrap()) / (2.0 * h);
+    let rd: f64 = r.iter().zip(&dir).map(|(a, b)| a * b).sum();
+    assert!((fd - rd).abs() <= 1e-6 * rd.abs(), "{rd} vs {fd}");
+}
+
+/// With contact active between two curved patches: K δ against central differences of
+/// the residual (the pattern grows to the contact pairs on the first tangent).
+#[test]
+fn contact_tangent_matches_finite_differences() {
+    let a = curved_shell(Material::neo_hookean(4e5).unwrap(), 3);
+    let mut p2 = a.patches()[0].clone();
+    p2.name = "q".into();
+    let pts: Vec<V3> = p2
+        .surface
+        .points()
+        .iter()
+        .map(|p| [p[0] * 1.004, p[1] * 1.004, p[2] + 0.01])
+        .collect();
+    let (ku, kv) = p2.surface.knot_vectors();
+    p2.surface =
+        NurbsSurface::new(ku.clone(), kv.clone(), pts, p2.surface.weights().to_vec()).unwrap();
+    let mut shell = Shell::new(
+        vec![a.patches()[0].clone(), p2],
+        Section::new(Material::neo_hookean(4e5).unwrap(), 0.05, 3),
+        1.0,
+        0.0,
+        &[],
+    )
+    .unwrap();
+    shell
+        .set_contact(Some(ContactParams {
+            radius: 0.05,
+            stiffness: 1e9,
+            exclude: 0.0,
+        }))
+        .unwrap();
+    let nn = shell.num_nodes();
+    let u: Vec<f64> = (0..3 * nn)
+        .map(|i| 0.002 * ((0.37 * i as f64).sin()))
+        .collect();
+    let dir: Vec<f64> = (0..3 * nn).map(|i| (0.91 * i as f64).cos()).collect();
+    let loads = Loads::default();
+    shell.update_contact(&u);
+    assert!(
+        shell.contact_pairs().len() > 10,
+        "{} pairs",
+        shell.contact_pairs().len()
+    );
+    assert_tangent_matches_fd(&mut shell, &u, &dir, &loads, 1e-7, 1e-5);
+}
+
+/// A plate held only by the leaflet–wall penalty over a band at one end: a prescribed
+/// rigid wall motion carries it along rigidly, and under an end load the wall forces
+/// balance the load (their resultant equals it).
+#[test]
+fn wall_penalty_carries_the_leaflet_and_balances_the_load() {
+    let s = NurbsSurface::tensor(&segment(2.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap();
+    let s = refine(s, 3, 8, 4);
+    let mut shell = Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(Material::st_venant_kirchhoff(1e6, 0.3).unwrap(), 0.05, 1),
+        1.0,
+        0.0,
+        &[],
+    )
+    .unwrap();
+    shell
+        .set_wall_penalty(&[WallPenalty {
+            patch: 0,
+            region: [[0.0, 0.25], [0.0, 1.0]],
+            beta: 1e8,
+        }])
+        .unwrap();
+    let np = shell.wall_points().len();
+    assert!(np > 0 && shell.wall_points().iter().all(|x| x[0] <= 0.5 + 1e-12));
+    // Rigid wall motion: the whole plate follows.
+    let d = [0.01, -0.02, 0.03];
+    let wall: Vec<f64> = (0..np).flat_map(|_| d).collect();
+    let loads = Loads {
+        wall: Some(wall.clone()),
+        ..Loads::default()
+    };
+    let mut u = vec![0.0; 3 * shell.num_nodes()];
+    shell
+        .solve_static(&mut u, &loads, &NewtonParams::default())
+        .unwrap();
+    for (k, x) in u.iter().enumerate() {
+        assert!(
+            (x - d[k % 3]).abs() < 1e-10,
+            "control point {} moved {x}",
+            k / 3
+        );
+    }
+    // A transverse end load: the wall forces add up to it.
+    let f = 0.5;
+    let loads = Loads {
+        wall: Some(vec![0.0; 3 * np]),
+        edges: vec![EdgeLoad {
+            patch: 0,
+            edges: vec![Face::new(0, true)],
+            force: [0.0, 0.0, f],
+        }],
+        ..Loads::default()
+    };
+    let mut u = vec![0.0; 3 * shell.num_nodes()];
+    shell
+        .solve_static(&mut u, &loads, &NewtonParams::default())
+        .unwrap();
+    let fw = shell.wall_forces(&u, None);
+    let total: V3 = std::array::from_fn(|c| (0..np).map(|k| fw[3 * k + c]).sum());
+    assert!(
+        (total[2] - f).abs() < 1e-8 * f && total[0].abs() < 1e-8 && total[1].abs() < 1e-8,
+        "{total:?}"
+    );
+}
+
+/// Uniaxial stretch λ = 2 of an incompressible neo-Hookean sheet (μ 1.5e6) with the
+/// transverse stretch λ^(−1/2): the midsurface von Mises stress is the uniaxial Cauchy stress
+/// μ(λ² − 1/λ) = 5.25e6 at every quadrature point.
+#[test]
+fn von_mises_of_uniaxial_tension() {
+    let s = refine(
+        NurbsSurface::tensor(&segment(2.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap(),
+        3,
+        3,
+        2,
+    );
+    let shell = Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(Material::neo_hookean(1.5e6).unwrap(), 0.01, 3),
+        1.0,
+        0.0,
+        &[],
+    )
+    .unwrap();
+    let lam: f64 = 2.0;
+    let u: Vec<f64> = shell
+        .reference_points()
+        .iter()
+        .flat_map(|x| [(lam - 1.0) * x[0], (lam.powf(-0.5) - 1.0) * x[1], 0.0])
+        .collect();
+    let vm = shell.von_mises(&u).unwrap();
+    for v in &vm {
+        assert!((v - 5.25e6).abs() < 1e-9 * 5.25e6, "{v}");
+    }
+    let lumped = shell.lump(&vm);
+    assert!(lumped.iter().all(|v| (v - 5.25e6).abs() < 1e-9 * 5.25e6));
+}
+
+#[test]
+fn bad_edges_and_c0_patches_are_refused() {
+    let shell = |c: Constraint| {
+        let a = arc(1.0, 1.0);
+        let line = segment(1.0);
+        let s = refine(
+            NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]]).unwrap(),
+            2,
+            2,
+            2,
+        );
+        Shell::new(
+            vec![Patch {
+                name: "p".into(),
+                surface: s,
+                edges: BTreeMap::new(),
+            }],
+            Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
+            1.0,
+            0.0,
+            &[c],
+        )
+    };
+    let e = shell(Constraint::Clamped {
+        patch: "p".into(),
+        edge: "free".into(),
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.contains("constraint[0].edge") && e.contains("free"),
+        "{e}"
+    );
+    let e = shell(Constraint::Clamped {
+        patch: "q".into(),
+        edge: "u0".into(),
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("no patch `q`"), "{e}");
+    let e = shell(Constraint::Merge {
+        patch: "p".into(),
+        edge: "u0".into(),
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("not degenerate"), "{e}");
+    // A C⁰ knot (multiplicity = degree) inside a patch.
+    let a = arc(1.0, 1.0)
+        .insert_knot(0.5)
+        .unwrap()
+        .insert_knot(0.5)
+        .unwrap();
+    let line = segment(1.0);
+    let s = NurbsSurface::tensor(&a, &line, |c, z| [c[0], c[1], z[0]])
+        .unwrap()
+        .elevate_degree(1);
+    let e = Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(Material::neo_hookean(1e5).unwrap(), 0.01, 3),
+        1.0,
+        0.0,
+        &[],
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("C¹"), "{e}");
+}
