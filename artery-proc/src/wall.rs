@@ -876,29 +876,9 @@ impl Wall {
         })
     }
 
-    /// Basis and geometry at the single parametric point `xi` of `patch` (a degenerate
-    /// element [xi, xi] puts the one Gauss point there).
+    /// Basis and geometry at the single parametric point `xi` of `patch`.
     fn eval_at(&self, patch: usize, xi: [f64; 3]) -> Result<ElementEval, ArteryError> {
-        let mut e = self.element_at(patch, xi);
-        e.lo = xi;
-        e.hi = xi;
-        let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
-        ev.compute(&self.mesh, &e)?;
-        Ok(ev)
-    }
-
-    /// The element whose half-open span holds `xi` (the span the basis evaluation picks at a
-    /// knot, so that basis values and control points agree), or at the patch's upper end the
-    /// closed one.
-    fn element_at(&self, patch: usize, xi: [f64; 3]) -> Element {
-        let els = self.asm.elements().iter().filter(|e| e.patch == patch);
-        *els.clone()
-            .find(|e| (0..3).all(|d| xi[d] >= e.lo[d] && xi[d] < e.hi[d]))
-            .or_else(|| {
-                els.clone()
-                    .find(|e| (0..3).all(|d| xi[d] >= e.lo[d] && xi[d] <= e.hi[d]))
-            })
-            .expect("a parametric point inside the patch")
+        Ok(self.asm.point_eval(&self.mesh, patch, xi)?)
     }
 }
 
@@ -1185,6 +1165,58 @@ mod tests {
         iga::multipatch::ring_tube(1.0, 1.3, 0.6)
             .refined_with(|_| ([2, 2, 2], [1, 2, 1]))
             .unwrap()
+    }
+
+    /// Points on faces, edges and corners that sit on knots of an 8 × 8 × 1 quadratic patch
+    /// (the outer face at an interior knot, [1, 0.5, 0.5], among them) evaluate to the
+    /// geometry's own point, and a displacement linear in x to its exact value there; so do
+    /// attachment points located on such a face.
+    #[test]
+    fn evaluation_on_knots_is_the_geometrys() {
+        let mesh = iga::multipatch::ring_tube_mesh(1.0, 1.5, 1.0, 8, 8, 1);
+        let mat = NeoHookean::from_young_poisson(1e7, 0.45).unwrap();
+        let wall = Wall::new(mesh, mat, 1.0, 0.0, &[]).unwrap();
+        let lin = |x: [f64; 3]| {
+            [
+                0.1 + 0.2 * x[0] - 0.3 * x[2],
+                0.05 * x[1],
+                -0.4 + 0.01 * x[0],
+            ]
+        };
+        let (ctrl, _) = wall.mesh().global_points();
+        let u: Vec<f64> = ctrl.iter().flat_map(|p| lin(*p)).collect();
+        let vol = &wall.mesh().patches()[0];
+        let mut ws = vol.workspace();
+        let mut worst = 0.0f64;
+        let mut xs = Vec::new();
+        for xi in [
+            [1.0, 0.5, 0.5],
+            [1.0, 0.5, 1.0],
+            [0.0, 0.25, 0.0],
+            [0.5, 0.375, 1.0],
+            [1.0, 1.0, 1.0],
+            [0.625, 0.5, 0.5],
+        ] {
+            let pe = wall.evaluate(&u, 0, xi).unwrap();
+            let (x, _) = vol.eval(xi, &mut ws);
+            let want = lin(x);
+            for c in 0..3 {
+                worst = worst
+                    .max((pe.x[c] - x[c]).abs())
+                    .max((pe.displacement[c] - want[c]).abs());
+            }
+            xs.push(x);
+        }
+        assert!(worst < 1e-12, "{worst:e}");
+        let att = wall.attach(&xs).unwrap();
+        let mut d = vec![0.0; 3 * xs.len()];
+        att.displacement(&u, &mut d);
+        for (k, x) in xs.iter().enumerate() {
+            let want = lin(*x);
+            for c in 0..3 {
+                assert!((d[3 * k + c] - want[c]).abs() < 1e-9, "point {k}: {d:?}");
+            }
+        }
     }
 
     /// K δ against central differences of the residual, with prestress, follower pressure,

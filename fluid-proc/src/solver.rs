@@ -992,25 +992,8 @@ impl FluidSolver {
         self.row_at(patch, xi)
     }
 
-    /// The element whose half-open span holds ξ (the span the basis evaluation picks at a
-    /// knot), or at the patch's upper end the closed one.
-    fn element_of(&self, patch: usize, xi: [f64; 3]) -> Option<Element> {
-        let els = self.asm.elements().iter().filter(|e| e.patch == patch);
-        els.clone()
-            .find(|e| (0..3).all(|d| xi[d] >= e.lo[d] && xi[d] < e.hi[d]))
-            .or_else(|| {
-                els.clone()
-                    .find(|e| (0..3).all(|d| xi[d] >= e.lo[d] && xi[d] <= e.hi[d]))
-            })
-            .copied()
-    }
-
     fn row_at(&self, patch: usize, xi: [f64; 3]) -> Option<PointRow> {
-        let mut e = self.element_of(patch, xi)?;
-        e.lo = xi;
-        e.hi = xi;
-        let mut ev = ElementEval::new(&self.mesh, patch, [1; 3]);
-        ev.compute(&self.mesh, &e).ok()?;
+        let ev = self.asm.point_eval(&self.mesh, patch, xi).ok()?;
         Some(PointRow {
             nodes: ev.nodes().to_vec(),
             values: ev.values(0).to_vec(),
@@ -1117,7 +1100,7 @@ impl FluidSolver {
                 continue;
             }
             if let Location::Inside { patch, xi } = *l
-                && let Some(el) = self.element_of(patch, xi)
+                && let Some(el) = self.asm.element_containing(patch, xi)
             {
                 cut.insert((el.patch, el.span));
                 by_element.entry((el.patch, el.span)).or_default().push(k);
@@ -1975,6 +1958,37 @@ impl From<IgaError> for FluidError {
 mod tests {
     use super::*;
     use crate::verify::pipe;
+
+    /// Probes at parametric points on faces, edges and corners that sit on knots give a
+    /// linear velocity field exactly at the geometry's own point there.
+    #[test]
+    fn probes_on_knots_are_exact_for_linear_fields() {
+        let mut s =
+            FluidSolver::new(pipe(0.5, 1.0, 2, 4), Fluid::BLOOD, Stabilization::default()).unwrap();
+        let lin = |x: [f64; 3]| [0.3 - x[2], 2.0 * x[0], 1.0 + x[1] - 0.5 * x[2]];
+        s.set_initial(lin, |_| [0.0; 3]).unwrap();
+        let mut worst = 0.0f64;
+        for patch in [0, 1] {
+            let vol = &s.mesh().patches()[patch];
+            let mut ws = vol.workspace();
+            let (lo, hi) = vol.knots()[2].domain();
+            let mid = |a: f64, b: f64| 0.5 * (a + b);
+            for xi in [
+                [1.0, 0.5, mid(lo, hi)],
+                [0.5, 1.0, hi],
+                [0.0, 0.0, lo],
+                [1.0, 1.0, mid(lo, hi)],
+            ] {
+                let (x, _) = vol.eval(xi, &mut ws);
+                let (u, _) = s.probe_parametric(patch, xi).unwrap();
+                let want = lin(x);
+                for c in 0..3 {
+                    worst = worst.max((u[c] - want[c]).abs());
+                }
+            }
+        }
+        assert!(worst < 1e-9, "{worst:e}");
+    }
 
     /// Mass conservation of a generalized-α step at the level the residual is taken at:
     /// ∮ u_{n+αf}·n = 0 (the pressure test function 1 annihilates every stabilization term),

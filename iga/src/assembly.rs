@@ -251,7 +251,9 @@ impl ElementEval {
         for d in 0..3 {
             let n = deg[d] + 1;
             for (k, &t) in self.q1[d].iter().enumerate() {
-                self.basis[d].eval(&p.knots()[d], t);
+                // The element's own span: at its closed ends (faces, or a point evaluated on a
+                // knot) the span search would pick a neighbour's functions.
+                self.basis[d].eval_span(&p.knots()[d], t, el.span[d]);
                 self.b1[d][k * n..(k + 1) * n].copy_from_slice(self.basis[d].derivative(0));
                 self.d1[d][k * n..(k + 1) * n].copy_from_slice(self.basis[d].derivative(1));
                 if let Some(d2) = self.d2.as_mut() {
@@ -936,6 +938,41 @@ impl Assembler {
     /// The elements, in assembly order of [`Mode::Serial`].
     pub fn elements(&self) -> &[Element] {
         &self.elements
+    }
+
+    /// An element of `patch` whose closed parameter box holds ξ (None outside the patch's
+    /// domain). On a knot any of the elements that meet there serves: [`ElementEval`] evaluates
+    /// each in its own span, so all give the same point.
+    pub fn element_containing(&self, patch: usize, xi: [f64; 3]) -> Option<Element> {
+        self.elements
+            .iter()
+            .filter(|e| e.patch == patch)
+            .find(|e| (0..3).all(|d| xi[d] >= e.lo[d] && xi[d] <= e.hi[d]))
+            .copied()
+    }
+
+    /// Basis and geometry at the one parametric point ξ of `patch` (a degenerate element
+    /// [ξ, ξ] puts the single Gauss point there), e.g. for probes and point evaluations.
+    ///
+    /// # Errors
+    /// [`IgaError::Format`] for ξ outside the patch; a degenerate geometry there.
+    pub fn point_eval(
+        &self,
+        mp: &Multipatch,
+        patch: usize,
+        xi: [f64; 3],
+    ) -> Result<ElementEval, IgaError> {
+        let mut e = self
+            .element_containing(patch, xi)
+            .ok_or_else(|| IgaError::Format {
+                what: format!("parametric point {xi:?} of patch {patch}"),
+                detail: "outside the patch's parameter domain".into(),
+            })?;
+        e.lo = xi;
+        e.hi = xi;
+        let mut ev = ElementEval::new(mp, patch, [1; 3]);
+        ev.compute(mp, &e)?;
+        Ok(ev)
     }
 
     /// Number of colours of element blocks.
@@ -1635,6 +1672,60 @@ mod tests {
         fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, fe: Option<&mut [f64]>) {
             self.0.element(ev, ke, fe)
         }
+    }
+
+    /// Point evaluation on faces, edges and corners that sit on knots (the domain's ends and
+    /// the interior knots in every direction, combined with mid-span values) gives the
+    /// volume's own point and Jacobian on a curved patch refined 8 × 8 × 1: the basis must be
+    /// the evaluated element's (its span), not the span search's, which at an interior knot is
+    /// the next element's and belongs to other control points ([1, 0.5, 0.5] landed one span
+    /// away).
+    #[test]
+    fn point_eval_on_knots_matches_the_volume() {
+        let mp = ring_tube(1.0, 1.5, 1.0)
+            .refined_with(|_| ([2, 2, 2], [8, 8, 1]))
+            .unwrap();
+        let asm = Assembler::new(&mp, 1);
+        let vol = &mp.patches()[0];
+        let mut ws = vol.workspace();
+        let values = |d: usize| {
+            let mut k: Vec<f64> = vol.knots()[d].knots().to_vec();
+            k.dedup();
+            let mids: Vec<f64> = k.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+            (k, mids)
+        };
+        let (mut worst, mut count) = (0.0f64, 0);
+        let (v0, v1, v2) = (values(0), values(1), values(2));
+        let all = |v: &(Vec<f64>, Vec<f64>)| {
+            let mut a = v.0.clone();
+            a.extend(&v.1);
+            a
+        };
+        for &a in &all(&v0) {
+            for &b in &all(&v1) {
+                for &c in &all(&v2) {
+                    let on_knot = v0.0.contains(&a) || v1.0.contains(&b) || v2.0.contains(&c);
+                    if !on_knot {
+                        continue;
+                    }
+                    let xi = [a, b, c];
+                    let ev = asm.point_eval(&mp, 0, xi).unwrap();
+                    let (x, j) = vol.eval(xi, &mut ws);
+                    let je = ev.jacobian(0);
+                    for r in 0..3 {
+                        worst = worst.max((ev.x(0)[r] - x[r]).abs());
+                        for c in 0..3 {
+                            worst = worst.max((je[r][c] - j[r][c]).abs());
+                        }
+                    }
+                    count += 1;
+                }
+            }
+        }
+        assert!(count > 300, "{count} points");
+        assert!(worst < 1e-12, "largest difference {worst:e}");
+        // Outside the domain: refused.
+        assert!(asm.point_eval(&mp, 0, [1.5, 0.5, 0.5]).is_err());
     }
 
     #[test]

@@ -50,6 +50,24 @@ impl BasisEval {
         s
     }
 
+    /// Evaluates at u the functions of the given non-empty span s (N_{s−p} … N_s, the
+    /// polynomial pieces of [ξₛ, ξₛ₊₁] continued to its closed ends; u is clamped to them).
+    /// At a knot u = ξₛ₊₁ this gives the limit from the left, which is what an element that
+    /// ends there must see: [`eval`](Self::eval) would pick the next span, whose functions
+    /// belong to other control points.
+    ///
+    /// # Panics
+    /// If `kv` has another degree than the workspace, or s is not a non-empty span.
+    pub fn eval_span(&mut self, kv: &KnotVector, u: f64, s: usize) {
+        assert_eq!(kv.degree(), self.p, "workspace made for another degree");
+        let k = kv.knots();
+        assert!(
+            s >= self.p && s + 1 < k.len() - self.p && k[s] < k[s + 1],
+            "span {s} is not a non-empty span of the knot vector"
+        );
+        self.eval_in_span(k, s, u.clamp(k[s], k[s + 1]));
+    }
+
     /// The highest derivative order the workspace computes.
     pub fn num_derivatives(&self) -> usize {
         self.k
@@ -173,6 +191,24 @@ mod tests {
             let sum: f64 = v.iter().sum();
             prop_assert!((sum - 1.0).abs() < 1e-13, "sum {}", sum);
             prop_assert!(v.iter().all(|n| *n >= -1e-15));
+        }
+
+        /// At an interior knot, the functions of the span that ends there are its left
+        /// limits: continuous ones agree with the next span's functions of the same index.
+        #[test]
+        fn a_span_evaluated_at_its_closed_end_is_its_left_limit(kv in knot_vector(), x in 0.0f64..=1.0) {
+            let p = kv.degree();
+            let (a, b) = kv.domain();
+            let s = kv.find_span(a + x * (b - a));
+            let (start, end) = (kv.knots()[s], kv.knots()[s + 1]);
+            let mut e = BasisEval::new(&kv, 0);
+            e.eval_span(&kv, end, s);
+            let mut l = BasisEval::new(&kv, 0);
+            l.eval(&kv, end - 1e-12 * (end - start));
+            for r in 0..=p {
+                prop_assert!((e.derivative(0)[r] - l.derivative(0)[r]).abs() < 1e-9,
+                    "r {r}: {} vs {}", e.derivative(0)[r], l.derivative(0)[r]);
+            }
         }
 
         #[test]

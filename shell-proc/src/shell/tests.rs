@@ -357,3 +357,26 @@ fn bad_edges_and_c0_patches_are_refused() {
     .to_string();
     assert!(e.contains("C¹"), "{e}");
 }
+
+/// The shell's point evaluation on knot lines, edges and corners gives the surface's own
+/// point (its span and its control points agree).
+#[test]
+fn point_evaluation_on_knots_is_the_surfaces() {
+    let shell = curved_shell(Material::neo_hookean(4e5).unwrap(), 4);
+    let s = &shell.patches()[0].surface;
+    let mut ws = s.workspace(0);
+    let u = vec![0.0; 3 * shell.num_nodes()];
+    let mut worst = 0.0f64;
+    let (ku, kv) = s.knot_vectors();
+    let (a, b) = (ku.domain(), kv.domain());
+    for &p in &[a.0, 0.25 * (a.0 + 3.0 * a.1), 0.5 * (a.0 + a.1), a.1] {
+        for &q in &[b.0, 0.5 * (b.0 + b.1), 0.75 * b.1 + 0.25 * b.0, b.1] {
+            let (x, _) = shell.point(0, [p, q], &u);
+            let y = s.point_with(p, q, &mut ws);
+            for c in 0..3 {
+                worst = worst.max((x[c] - y[c]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-12, "{worst:e}");
+}
