@@ -1,0 +1,277 @@
+//! What users read off the flow: flow rates, mean pressures, boundary forces (consistent
+//! reactions) and wall shear stress on faces, the mean pressure gradient, velocities and
+//! pressures at points.
+
+use super::*;
+
+impl FluidSolver {
+    /// Outward flow rate ∫ u·n dΓ (cm³/s) through the named boundary.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn flow_rate(&self, name: &str) -> Result<f64, FluidError> {
+        self.flow_rate_of(name, &self.up)
+    }
+
+    /// Outward flow rate through the named boundary for the coefficients `up` (e.g. a blend
+    /// of two levels: the rate is linear in them). A traction face uses its stored face
+    /// elements; another boundary has them found.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn flow_rate_of(&self, name: &str, up: &[f64]) -> Result<f64, FluidError> {
+        if let Some(t) = self.tractions.iter().find(|t| t.name == name) {
+            return Ok(self.flow_rate_faces(&t.faces, up));
+        }
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        Ok(self.flow_rate_faces(&face_elements(&self.mesh, faces), up))
+    }
+
+    /// Mean pressure (dyn/cm²) over the named boundary.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn mean_pressure(&self, name: &str) -> Result<f64, FluidError> {
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let (mut pa, mut a) = (0.0, 0.0);
+        self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
+            pa += ev.interpolate(q, &self.up, 4, 3) * ev.dx(q);
+            a += ev.dx(q);
+        });
+        Ok(pa / a)
+    }
+
+    /// The force (dyn) the fluid exerts on the named boundary, from the residual of the last
+    /// converged solve or step (the "consistent" or variational reaction, kept from Newton's
+    /// last residual, so it costs no assembly): with
+    /// w = Σ_{A on Γ} N_A e_i, which is 1 on Γ and vanishes one element layer away,
+    ///
+    /// F_i = −R(w) = −[∫_Ω w·ρ(u̇ + (u − û)·∇u) + ∇w : σ + stabilization dΩ − ∫_{Γ_N} w·h dΓ],
+    ///
+    /// which by the weak form equals −∫_Γ σ n dΓ (n out of the fluid) and converges at the rate
+    /// of the energy norm squared, unlike the point-wise traction. Where Γ meets another
+    /// no-slip face the strip of that face within one element of the junction is included.
+    /// Before any solve the steady residual of the current state is used.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary; mesh errors.
+    pub fn boundary_force(&self, name: &str) -> Result<[f64; 3], FluidError> {
+        let (_, forces) = self.boundary_nodal_forces(name)?;
+        let mut f = [0.0; 3];
+        for g in forces {
+            for i in 0..3 {
+                f[i] += g[i];
+            }
+        }
+        Ok(f)
+    }
+
+    /// The consistent nodal forces of [`boundary_force`](Self::boundary_force) per control
+    /// point of the named boundary, F_(A,i) = −R_(A,i) (dyn; sorted global indices, forces):
+    /// the traction a conforming solid takes, at the level of the last solve (n + αf).
+    ///
+    /// # Errors
+    /// As [`boundary_force`](Self::boundary_force).
+    pub fn boundary_nodal_forces(
+        &self,
+        name: &str,
+    ) -> Result<(Vec<usize>, Vec<[f64; 3]>), FluidError> {
+        let nodes = self
+            .mesh
+            .boundary_nodes(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let forces = match &self.reaction {
+            // Free rows of a converged solve vanish to the Newton tolerance.
+            Some(r) => nodes
+                .iter()
+                .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
+                .collect(),
+            None => {
+                let mut r = vec![0.0; self.up.len()];
+                self.residual(&Levels::steady(self.up.clone()), None, &mut r)?;
+                nodes
+                    .iter()
+                    .map(|&a| std::array::from_fn(|i| -r[4 * a + i]))
+                    .collect()
+            }
+        };
+        Ok((nodes, forces))
+    }
+
+    /// The force (dyn) the fluid exerts on the named boundary by quadrature of the traction of
+    /// the current state, ∫_Γ (p n − μ(∇u + ∇uᵀ) n) dΓ with n out of the fluid (one order less
+    /// accurate than [`boundary_force`](Self::boundary_force), but local to Γ).
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn surface_force(&self, name: &str) -> Result<[f64; 3], FluidError> {
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let mu = self.fluid.viscosity;
+        let mut f = [0.0; 3];
+        self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
+            let n = ev.normal(q);
+            let p = ev.interpolate(q, &self.up, 4, 3);
+            let t = viscous_traction(ev, q, &self.up, mu);
+            for i in 0..3 {
+                f[i] += (p * n[i] - t[i]) * ev.dx(q);
+            }
+        });
+        Ok(f)
+    }
+
+    /// Wall shear stress (dyn/cm²) on the named boundary for the coefficients `up`: the
+    /// tangential part of the traction the fluid exerts on the wall,
+    /// τ = −[μ(∇u + ∇uᵀ)n − ((μ(∇u + ∇uᵀ)n)·n) n] with n out of the fluid (for Poiseuille
+    /// flow 4μQ/(πR³) along the flow), projected onto the face's control points by the
+    /// row-sum-lumped L² projection τ_A = ∫ N_A τ dΓ / ∫ N_A dΓ (exact for constants). Returns
+    /// 3 values per global control point, zero off the face.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] for an unknown boundary.
+    pub fn wall_shear_stress_of(&self, name: &str, up: &[f64]) -> Result<Vec<f64>, FluidError> {
+        let faces = self
+            .mesh
+            .boundary(name)
+            .map_err(|_| self.unknown_boundary(name))?;
+        let nn = self.mesh.num_global();
+        let mu = self.fluid.viscosity;
+        let (mut tau, mut mass) = (vec![0.0; 3 * nn], vec![0.0; nn]);
+        self.for_face_points(&face_elements(&self.mesh, faces), |ev, q| {
+            let n = ev.normal(q);
+            let t = viscous_traction(ev, q, up, mu);
+            let tn = t[0] * n[0] + t[1] * n[1] + t[2] * n[2];
+            let dx = ev.dx(q);
+            for (&a, &na) in ev.nodes().iter().zip(ev.values(q)) {
+                mass[a] += na * dx;
+                for i in 0..3 {
+                    tau[3 * a + i] -= na * dx * (t[i] - tn * n[i]);
+                }
+            }
+        });
+        for (a, m) in mass.iter().enumerate() {
+            if *m > 0.0 {
+                for i in 0..3 {
+                    tau[3 * a + i] /= m;
+                }
+            }
+        }
+        Ok(tau)
+    }
+
+    pub(super) fn flow_rate_faces(&self, faces: &[(PatchFace, Element)], up: &[f64]) -> f64 {
+        let mut q = 0.0;
+        self.for_face_points(faces, |ev, k| {
+            let n = ev.normal(k);
+            let u: [f64; 3] = std::array::from_fn(|c| ev.interpolate(k, up, 4, c));
+            q += (u[0] * n[0] + u[1] * n[1] + u[2] * n[2]) * ev.dx(k);
+        });
+        q
+    }
+
+    pub(super) fn for_face_points(
+        &self,
+        faces: &[(PatchFace, Element)],
+        mut f: impl FnMut(&ElementEval, usize),
+    ) {
+        let mut evs: Vec<Option<ElementEval>> = vec![None; self.mesh.patches().len()];
+        for (pf, el) in faces {
+            let ev = evs[pf.patch].get_or_insert_with(|| gauss_eval(&self.mesh, pf.patch));
+            if ev.compute_face(&self.mesh, el, pf.face).is_err() {
+                continue;
+            }
+            for k in 0..ev.num_points() {
+                f(ev, k);
+            }
+        }
+    }
+
+    /// Volume and mean pressure gradient (dyn/cm³) over the elements whose centre satisfies
+    /// `inside`. Over a slab a < z < b of a straight pipe the divergence theorem makes
+    /// −(mean ∂p/∂z)(b − a) the drop of the section-averaged pressure from a to b, free of the
+    /// point-wise wiggles of the stabilized pressure.
+    ///
+    /// # Errors
+    /// Mesh errors.
+    pub fn mean_pressure_gradient(
+        &self,
+        inside: impl Fn([f64; 3]) -> bool,
+    ) -> Result<(f64, [f64; 3]), FluidError> {
+        let mut vol = 0.0;
+        let mut g = [0.0; 3];
+        let mut evs: Vec<Option<ElementEval>> = vec![None; self.mesh.patches().len()];
+        for el in self.asm.elements() {
+            let ev = evs[el.patch].get_or_insert_with(|| gauss_eval(&self.mesh, el.patch));
+            let mut centre = *el;
+            centre.lo = std::array::from_fn(|d| 0.5 * (el.lo[d] + el.hi[d]));
+            centre.hi = centre.lo;
+            ev.compute(&self.mesh, &centre)?;
+            if !inside(ev.x(0)) {
+                continue;
+            }
+            ev.compute(&self.mesh, el)?;
+            for q in 0..ev.num_points() {
+                let gp = ev.interpolate_gradient(q, &self.up, 4, 3);
+                vol += ev.dx(q);
+                for d in 0..3 {
+                    g[d] += gp[d] * ev.dx(q);
+                }
+            }
+        }
+        Ok((vol, g.map(|v| v / vol)))
+    }
+
+    /// The basis row of the physical point `x`: the global control points and basis values of
+    /// the element holding it (None outside the mesh).
+    pub fn point_row(&mut self, x: [f64; 3]) -> Option<PointRow> {
+        let locator = self
+            .locator
+            .get_or_insert_with(|| Locator::new(&self.mesh, LocateParams::default()));
+        let Location::Inside { patch, xi } = locator.locate(x) else {
+            return None;
+        };
+        self.row_at(patch, xi)
+    }
+
+    pub(super) fn row_at(&self, patch: usize, xi: [f64; 3]) -> Option<PointRow> {
+        let ev = self.asm.point_eval(&self.mesh, patch, xi).ok()?;
+        Some(PointRow {
+            nodes: ev.nodes().to_vec(),
+            values: ev.values(0).to_vec(),
+        })
+    }
+
+    /// Velocity and pressure at the parametric point `xi` of patch `patch` (None outside its
+    /// parameter domain): for points on the boundary, where locating a physical point is
+    /// ambiguous.
+    pub fn probe_parametric(&self, patch: usize, xi: [f64; 3]) -> Option<([f64; 3], f64)> {
+        if patch >= self.mesh.patches().len() {
+            return None;
+        }
+        let row = self.row_at(patch, xi)?;
+        let u = std::array::from_fn(|c| row.interpolate(&self.up, 4, c));
+        Some((u, row.interpolate(&self.up, 4, 3)))
+    }
+
+    /// Velocity and pressure at the physical point `x` (None outside the mesh).
+    pub fn probe(&mut self, x: [f64; 3]) -> Option<([f64; 3], f64)> {
+        let row = self.point_row(x)?;
+        let u = std::array::from_fn(|c| row.interpolate(&self.up, 4, c));
+        Some((u, row.interpolate(&self.up, 4, 3)))
+    }
+}
+
+/// μ(∇u + ∇uᵀ)n at face point `q` for the coefficients `up` (4 per control point).
+pub(super) fn viscous_traction(ev: &ElementEval, q: usize, up: &[f64], mu: f64) -> [f64; 3] {
+    let n = ev.normal(q);
+    let g: [[f64; 3]; 3] = std::array::from_fn(|c| ev.interpolate_gradient(q, up, 4, c));
+    std::array::from_fn(|i| (0..3).map(|j| mu * (g[i][j] + g[j][i]) * n[j]).sum())
+}

@@ -1,0 +1,149 @@
+use super::*;
+use crate::verify::pipe;
+
+/// Probes at parametric points on faces, edges and corners that sit on knots give a
+/// linear velocity field exactly at the geometry's own point there.
+#[test]
+fn probes_on_knots_are_exact_for_linear_fields() {
+    let mut s =
+        FluidSolver::new(pipe(0.5, 1.0, 2, 4), Fluid::BLOOD, Stabilization::default()).unwrap();
+    let lin = |x: [f64; 3]| [0.3 - x[2], 2.0 * x[0], 1.0 + x[1] - 0.5 * x[2]];
+    s.set_initial(lin, |_| [0.0; 3]).unwrap();
+    let mut worst = 0.0f64;
+    for patch in [0, 1] {
+        let vol = &s.mesh().patches()[patch];
+        let mut ws = vol.workspace();
+        let (lo, hi) = vol.knots()[2].domain();
+        let mid = |a: f64, b: f64| 0.5 * (a + b);
+        for xi in [
+            [1.0, 0.5, mid(lo, hi)],
+            [0.5, 1.0, hi],
+            [0.0, 0.0, lo],
+            [1.0, 1.0, mid(lo, hi)],
+        ] {
+            let (x, _) = vol.eval(xi, &mut ws);
+            let (u, _) = s.probe_parametric(patch, xi).unwrap();
+            let want = lin(x);
+            for c in 0..3 {
+                worst = worst.max((u[c] - want[c]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-9, "{worst:e}");
+}
+
+/// Mass conservation of a generalized-α step at the level the residual is taken at:
+/// ∮ u_{n+αf}·n = 0 (the pressure test function 1 annihilates every stabilization term),
+/// with a radial wall velocity imposed by coefficients and both ends traction-free.
+#[test]
+fn a_step_conserves_mass_at_n_plus_alpha_f() {
+    let mut s =
+        FluidSolver::new(pipe(0.5, 1.0, 2, 4), Fluid::BLOOD, Stabilization::default()).unwrap();
+    let wall = s.mesh().boundary_nodes("lumen").unwrap();
+    let (x, _) = s.mesh().global_points();
+    s.add_traction("inlet", 0.0, 0.5).unwrap();
+    s.add_traction("outlet", 0.0, 0.5).unwrap();
+    let ga = GenAlpha::from_rho_inf(0.5);
+    let af = ga.alpha_f;
+    let mut un = s.state().to_vec();
+    for step in 0..3 {
+        let v = 0.1 * (step + 1) as f64;
+        let vals: Vec<[f64; 3]> = wall
+            .iter()
+            .map(|&a| {
+                let want = [v * x[a][0] / 0.5, v * x[a][1] / 0.5, 0.0];
+                std::array::from_fn(|c| un[4 * a + c] + (want[c] - un[4 * a + c]) / af)
+            })
+            .collect();
+        s.set_velocity_values(&wall, &vals).unwrap();
+        s.step(0.005, ga, &NewtonParams::default()).unwrap();
+        let blend: Vec<f64> = un
+            .iter()
+            .zip(s.state())
+            .map(|(a, b)| a + af * (b - a))
+            .collect();
+        let ends =
+            s.flow_rate_of("inlet", &blend).unwrap() + s.flow_rate_of("outlet", &blend).unwrap();
+        let side = s.flow_rate_of("lumen", &blend).unwrap();
+        // (Gauss quadrature of the rational circle: 3e-7.)
+        assert!(
+            (side / (v * std::f64::consts::PI) - 1.0).abs() < 1e-6,
+            "{side}"
+        );
+        // Exact up to the Gauss quadrature of the rational geometry (the divergence
+        // theorem between volume and face rules): 3e-6 here.
+        assert!(
+            (ends + side).abs() < 1e-4 * side.abs(),
+            "ends {ends}, wall {side}"
+        );
+        un = s.state().to_vec();
+    }
+}
+
+/// The immersed terms' tangent (the two GEMMs per cut element) is the derivative of their
+/// residual: K v against central differences of R along v, for tilted normals and nonzero
+/// multipliers (with s_shell = 1 the volume terms do not depend on the surface, so the
+/// difference with and without it isolates the immersed part).
+#[test]
+fn immersed_tangent_matches_finite_differences() {
+    let stab = Stabilization {
+        s_shell: 1.0,
+        ..Stabilization::default()
+    };
+    let mut s = FluidSolver::new(pipe(0.5, 1.0, 2, 2), Fluid::BLOOD, stab).unwrap();
+    let mut pts = crate::verify::disk_points(0.4, 0.45, 3, 8, [0.05, -0.02, 0.1]);
+    for (k, (n, l)) in pts.n.iter_mut().zip(&mut pts.lambda).enumerate() {
+        let t = k as f64;
+        let v = [0.4 * (0.7 * t).sin(), 0.3 * (1.3 * t).cos(), 1.0];
+        let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        *n = v.map(|c| c / norm);
+        *l = 5.0 * (0.9 * t).sin();
+    }
+    let nd = s.num_dofs();
+    let up: Vec<f64> = (0..nd).map(|k| 0.3 * (0.37 * k as f64).sin()).collect();
+    let v: Vec<f64> = (0..nd).map(|k| (1.1 * k as f64).cos()).collect();
+    let eps = 1e-6;
+    let shifted =
+        |sign: f64| -> Vec<f64> { up.iter().zip(&v).map(|(a, b)| a + sign * eps * b).collect() };
+    // (K v, central difference) of the full residual, with or without the surface.
+    let measure = |s: &FluidSolver| -> (Vec<f64>, Vec<f64>) {
+        let mut k = s.asm.matrix();
+        let mut r = vec![0.0; nd];
+        s.residual(&Levels::steady(up.clone()), Some(&mut k), &mut r)
+            .unwrap();
+        let mut kv = vec![0.0; nd];
+        k.mul_vec(&v, &mut kv);
+        let (mut rp, mut rm) = (vec![0.0; nd], vec![0.0; nd]);
+        s.residual(&Levels::steady(shifted(1.0)), None, &mut rp)
+            .unwrap();
+        s.residual(&Levels::steady(shifted(-1.0)), None, &mut rm)
+            .unwrap();
+        let fd = rp
+            .iter()
+            .zip(&rm)
+            .map(|(a, b)| (a - b) / (2.0 * eps))
+            .collect();
+        (kv, fd)
+    };
+    let (kv0, fd0) = measure(&s);
+    assert!(
+        s.set_immersed_multipliers(&[0.0]).is_err(),
+        "no surface yet"
+    );
+    let np = pts.x.len();
+    assert_eq!(s.set_immersed(pts, false).unwrap(), 0);
+    assert!(s.set_immersed_multipliers(&vec![0.0; np + 1]).is_err());
+    assert!(s.set_immersed_multipliers(&vec![f64::NAN; np]).is_err());
+    let (kv1, fd1) = measure(&s);
+    let kv: Vec<f64> = kv1.iter().zip(&kv0).map(|(a, b)| a - b).collect();
+    let fd: Vec<f64> = fd1.iter().zip(&fd0).map(|(a, b)| a - b).collect();
+    let norm = |x: &[f64]| x.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let diff: Vec<f64> = kv.iter().zip(&fd).map(|(a, b)| a - b).collect();
+    assert!(norm(&kv) > 1.0, "the surface contributes: {}", norm(&kv));
+    assert!(
+        norm(&diff) < 1e-6 * norm(&kv),
+        "{} against {}",
+        norm(&diff),
+        norm(&kv)
+    );
+}
