@@ -388,14 +388,24 @@ fn prestress(quick: bool) -> Result<Vec<Check>, ArteryError> {
 /// The quick and the full versions are one: four periods at T/120 (with fewer periods the
 /// beating of the other modes the initial velocity excites biases the fitted decay rate by 1–2 %).
 fn breathing(_quick: bool) -> Result<Vec<Check>, ArteryError> {
-    let (rm, h, e, nu, rho): (f64, f64, f64, f64, f64) = (1.0, 0.02, 1e7, 0.3, 1.0);
-    let omega = (e / (rho * (1.0 - nu * nu))).sqrt() / rm;
+    let tube = ThinTube {
+        radius: 1.0,
+        thickness: 0.02,
+        young: 1e7,
+        poisson: 0.3,
+        density: 1.0,
+        damping: 0.0,
+    };
+    let (e, nu, rho) = (tube.young, tube.poisson, tube.density);
+    let omega = (e / (rho * (1.0 - nu * nu))).sqrt() / tube.radius;
     let period = 2.0 * std::f64::consts::PI / omega;
     let per_period = 120;
     let periods = 4.0;
     let mut out = Vec::new();
     for c in [0.0, 0.2 * omega] {
-        let (hist, dt) = breathing_run(rm, h, e, nu, rho, c, period, per_period, periods)?;
+        let t = ThinTube { damping: c, ..tube };
+        let (hist, dt) =
+            breathing_run(&t, period / per_period as f64, periods * per_period as f64)?;
         if c == 0.0 {
             // Half periods between zero crossings (linear interpolation).
             let mut crossings = Vec::new();
@@ -451,19 +461,30 @@ fn breathing(_quick: bool) -> Result<Vec<Check>, ArteryError> {
     Ok(out)
 }
 
-/// Mean radial displacement history at the mid-surface probe, and Δt.
-#[allow(clippy::too_many_arguments)]
-fn breathing_run(
-    rm: f64,
-    h: f64,
-    e: f64,
-    nu: f64,
-    rho: f64,
-    c_damp: f64,
-    period: f64,
-    per_period: usize,
-    periods: f64,
-) -> Result<(Vec<f64>, f64), ArteryError> {
+/// A thin tube of the breathing check (CGS).
+#[derive(Clone, Copy, Debug)]
+struct ThinTube {
+    /// Mid-surface radius.
+    radius: f64,
+    thickness: f64,
+    young: f64,
+    poisson: f64,
+    density: f64,
+    /// Mass-proportional damping, s⁻¹.
+    damping: f64,
+}
+
+/// Mean radial displacement history at the mid-surface probe over `steps` steps of `dt`
+/// from a uniform radial velocity of 1 cm/s, and Δt.
+fn breathing_run(t: &ThinTube, dt: f64, steps: f64) -> Result<(Vec<f64>, f64), ArteryError> {
+    let ThinTube {
+        radius: rm,
+        thickness: h,
+        young: e,
+        poisson: nu,
+        density: rho,
+        damping: c_damp,
+    } = *t;
     let mat = NeoHookean::from_young_poisson(e, nu)?;
     let constraints = [
         Constraint::Sliding("inlet".into()),
@@ -481,8 +502,7 @@ fn breathing_run(
         state.v[3 * g + 1] = v0 * p[1] / r;
     }
     let alpha = GenAlpha::from_rho_inf(1.0);
-    let dt = period / per_period as f64;
-    let steps = (periods * per_period as f64).round() as usize;
+    let steps = steps.round() as usize;
     let mut hist = vec![0.0];
     let params = NewtonParams::default();
     for _ in 0..steps {

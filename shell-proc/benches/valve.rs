@@ -11,7 +11,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use shell_proc::valve::{ValveGeometry, valve_shell};
-use shell_proc::verify::{VALVE_CONTACT, valve_closure};
+use shell_proc::verify::{ClosureParams, VALVE_CONTACT, valve_closure};
 
 mod common;
 
@@ -25,13 +25,31 @@ fn newton(c: &mut Criterion) {
     .unwrap();
     // The closed state (quasi-static closure, ~7 min) is cached under target/.
     let state = common::closed_state(&shell, "valve-closed-21x29.bin", || {
-        valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT).unwrap()
+        valve_closure(
+            nu,
+            nv,
+            &ClosureParams {
+                contact: VALVE_CONTACT,
+                ..ClosureParams::default()
+            },
+        )
+        .unwrap()
     });
     common::newton_iteration(c, "valve-609", &mut shell, &state);
 }
 
 fn dynamic_closure(_c: &mut Criterion) {
-    let r = valve_closure(21, 29, 80.0, 0.01, 0.1, 1e-4, 200.0, VALVE_CONTACT);
+    let r = valve_closure(
+        21,
+        29,
+        &ClosureParams {
+            t_end: 0.1,
+            dt: 1e-4,
+            damping: 200.0,
+            contact: VALVE_CONTACT,
+            ..ClosureParams::default()
+        },
+    );
     match r {
         Ok(c) => println!(
             "dynamic closure 0.1 s at Δt = 1e-4 (21 × 29 per leaflet): {:.1} s wall, {:.2} Newton iterations per step, {} steps retried with substeps, CA {:.4} cm²",

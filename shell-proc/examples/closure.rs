@@ -1,44 +1,52 @@
-//! The analytic valve's damped quasi-static closure with every knob on the command line, for
-//! studies of the coaptation area (`shell_proc::verify::valve_closure`), or with `design` first
-//! the same closure of the paper's design x* on the default root
-//! (`shell_proc::verify::design_valve_closure`):
+//! The analytic valve's damped quasi-static closure (`shell_proc::verify::valve_closure`), or
+//! with `design` first the same closure of the paper's design x* on the default root
+//! (`shell_proc::verify::design_valve_closure`), every knob an option with the
+//! `design-valve-closure` check's value as default:
 //!
 //! ```text
-//! cargo run --release -p shell-proc --example closure -- [design] NU NV RAMP T_END DT DAMPING R_C K_C MMHG [EXCLUDE]
-//! cargo run --release -p shell-proc --example closure -- 12 16 0.01 0.03 2e-4 2e4 0.05 1e11 80
-//! cargo run --release -p shell-proc --example closure -- design 12 16 0.01 0.03 2e-4 2e4 0.05 1e11 80
+//! cargo run --release -p shell-proc --example closure -- [design] NU NV [--mmhg 80] [--ramp 0.01]
+//!     [--t-end 0.03] [--dt 2e-4] [--damping 2e4] [--rc 0.05] [--kc 1e11] [--exclude 0.05]
+//! cargo run --release -p shell-proc --example closure -- design 12 16
+//! cargo run --release -p shell-proc --example closure -- 12 16 --exclude 0.1
 //! ```
+use shell_proc::verify::{ClosureParams, design_valve_closure, valve_closure};
+
 fn main() {
-    let usage = "usage: closure [design] NU NV RAMP T_END DT DAMPING R_C K_C MMHG [EXCLUDE]";
-    let design = std::env::args().nth(1).as_deref() == Some("design");
-    let a: Vec<f64> = std::env::args()
-        .skip(if design { 2 } else { 1 })
-        .map(|x| {
-            x.parse()
-                .unwrap_or_else(|_| panic!("`{x}` is not a number\n{usage}"))
-        })
-        .collect();
-    assert!(a.len() == 9 || a.len() == 10, "{usage}");
-    let contact = shell_proc::contact::ContactParams {
-        radius: a[6],
-        stiffness: a[7],
-        exclude: a.get(9).copied().unwrap_or(0.1),
+    let usage = "usage: closure [design] NU NV [--mmhg P] [--ramp S] [--t-end S] [--dt S] \
+                 [--damping 1/S] [--rc CM] [--kc DYN/CM6] [--exclude CM]";
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let design = args.first().map(String::as_str) == Some("design");
+    if design {
+        args.remove(0);
+    }
+    let num = |s: &str| -> f64 {
+        s.parse()
+            .unwrap_or_else(|_| panic!("`{s}` is not a number\n{usage}"))
     };
-    let (nu, nv) = (a[0] as usize, a[1] as usize);
+    assert!(args.len() >= 2, "{usage}");
+    let (nu, nv) = (num(&args[0]) as usize, num(&args[1]) as usize);
+    let mut p = ClosureParams::default();
+    let mut it = args[2..].iter();
+    while let Some(key) = it.next() {
+        let v = num(it
+            .next()
+            .unwrap_or_else(|| panic!("{key} needs a value\n{usage}")));
+        match key.as_str() {
+            "--mmhg" => p.mmhg = v,
+            "--ramp" => p.ramp = v,
+            "--t-end" => p.t_end = v,
+            "--dt" => p.dt = v,
+            "--damping" => p.damping = v,
+            "--rc" => p.contact.radius = v,
+            "--kc" => p.contact.stiffness = v,
+            "--exclude" => p.contact.exclude = v,
+            other => panic!("unknown option `{other}`\n{usage}"),
+        }
+    }
     let run = if design {
-        shell_proc::verify::design_valve_closure(
-            &Default::default(),
-            nu,
-            nv,
-            a[8],
-            a[2],
-            a[3],
-            a[4],
-            a[5],
-            contact,
-        )
+        design_valve_closure(&Default::default(), nu, nv, &p)
     } else {
-        shell_proc::verify::valve_closure(nu, nv, a[8], a[2], a[3], a[4], a[5], contact)
+        valve_closure(nu, nv, &p)
     };
     match run {
         Ok(c) => println!(

@@ -72,7 +72,14 @@ pub fn run(name: &str, quick: bool) -> Result<Vec<Check>, ShellError> {
         // The analytic leaflets close along lines: their CA is the r_c band around them and
         // is reported, not required to converge (README).
         "valve-closure" => valve_closure_check("valve-closure", quick, false, &|nu, nv| {
-            valve_closure(nu, nv, 80.0, 0.01, 0.03, 2e-4, 2e4, VALVE_CONTACT)
+            valve_closure(
+                nu,
+                nv,
+                &ClosureParams {
+                    contact: VALVE_CONTACT,
+                    ..ClosureParams::default()
+                },
+            )
         }),
         "design-valve-closure" => {
             valve_closure_check("design-valve-closure", quick, true, &design_check_closure)
@@ -760,25 +767,48 @@ pub struct Closure {
     pub state: State,
 }
 
-/// Closes the analytic valve ([`crate::valve`]) under `mmhg` on the aortic side: the pressure
-/// ramps over `ramp` s, then holds; damped generalized-α steps of `dt` until `t_end`. Paper
-/// materials (Fung c₀ 2e6, c₁ 2e5, c₂ 100, t 0.0386 cm, ρ 1).
+/// The loading and stepping of a damped quasi-static closure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosureParams {
+    /// Pressure on the aortic side, mmHg.
+    pub mmhg: f64,
+    /// Ramp time of the pressure, s (held after).
+    pub ramp: f64,
+    /// End time, s.
+    pub t_end: f64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Mass-proportional damping, s⁻¹.
+    pub damping: f64,
+    /// Contact.
+    pub contact: ContactParams,
+}
+
+impl Default for ClosureParams {
+    /// `design-valve-closure`'s: 80 mmHg ramped over 10 ms and held to 30 ms, Δt 2e-4 s,
+    /// damping 2e4 s⁻¹, [`DESIGN_VALVE_CONTACT`].
+    fn default() -> Self {
+        Self {
+            mmhg: 80.0,
+            ramp: 0.01,
+            t_end: 0.03,
+            dt: 2e-4,
+            damping: 2e4,
+            contact: DESIGN_VALVE_CONTACT,
+        }
+    }
+}
+
+/// Closes the analytic valve ([`crate::valve`], `nu` × `nv` cubic elements per leaflet)
+/// under `p.mmhg` on the aortic side: the pressure ramps over `p.ramp`, then holds; damped
+/// generalized-α steps of `p.dt` until `p.t_end`. Paper materials (Fung c₀ 2e6, c₁ 2e5,
+/// c₂ 100, t 0.0386 cm, ρ 1).
 ///
 /// # Errors
 /// Solver failures.
-#[allow(clippy::too_many_arguments)]
-pub fn valve_closure(
-    nu: usize,
-    nv: usize,
-    mmhg: f64,
-    ramp: f64,
-    t_end: f64,
-    dt: f64,
-    damping: f64,
-    contact: ContactParams,
-) -> Result<Closure, ShellError> {
+pub fn valve_closure(nu: usize, nv: usize, p: &ClosureParams) -> Result<Closure, ShellError> {
     let g = crate::valve::ValveGeometry::default();
-    closure_of(g.leaflets(nu, nv), mmhg, ramp, t_end, dt, damping, contact)
+    closure_of(g.leaflets(nu, nv), p)
 }
 
 /// [`valve_closure`] of the leaflets of a valve design ([`crate::valve::design_leaflets`],
@@ -787,53 +817,39 @@ pub fn valve_closure(
 ///
 /// # Errors
 /// The design's refusal; solver failures.
-#[allow(clippy::too_many_arguments)]
 pub fn design_valve_closure(
     design: &geometry::design::DesignCase,
     nu: usize,
     nv: usize,
-    mmhg: f64,
-    ramp: f64,
-    t_end: f64,
-    dt: f64,
-    damping: f64,
-    contact: ContactParams,
+    p: &ClosureParams,
 ) -> Result<Closure, ShellError> {
     let leaflets = crate::valve::design_leaflets(design, nu, nv)?;
-    closure_of(leaflets, mmhg, ramp, t_end, dt, damping, contact)
+    closure_of(leaflets, p)
 }
 
 /// The closure of `design-valve-closure` at `nu` × `nv` elements per leaflet: the paper's
-/// design x* on the default root, 80 mmHg ramped over 10 ms and held to 30 ms, Δt 2e-4,
-/// damping 2e4 s⁻¹, [`DESIGN_VALVE_CONTACT`].
+/// design x* on the default root with [`ClosureParams::default`].
 ///
 /// # Errors
 /// As [`design_valve_closure`].
 pub fn design_check_closure(nu: usize, nv: usize) -> Result<Closure, ShellError> {
-    design_valve_closure(
-        &Default::default(),
-        nu,
-        nv,
-        80.0,
-        0.01,
-        0.03,
-        2e-4,
-        2e4,
-        DESIGN_VALVE_CONTACT,
-    )
+    design_valve_closure(&Default::default(), nu, nv, &ClosureParams::default())
 }
 
 /// The damped quasi-static closure of three leaflets `leaflet-1..3` with clamped attachment
 /// and commissure edges.
 fn closure_of(
     leaflets: Vec<crate::shell::Patch>,
-    mmhg: f64,
-    ramp: f64,
-    t_end: f64,
-    dt: f64,
-    damping: f64,
-    contact: ContactParams,
+    p: &ClosureParams,
 ) -> Result<Closure, ShellError> {
+    let ClosureParams {
+        mmhg,
+        ramp,
+        t_end,
+        dt,
+        damping,
+        contact,
+    } = *p;
     let t0 = std::time::Instant::now();
     let mut shell = crate::valve::valve_shell(leaflets, damping, contact)?;
     let full = crate::valve::aortic_pressure(&shell, mmhg * 1333.22);
