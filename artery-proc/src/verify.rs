@@ -16,6 +16,8 @@ use timeint::GenAlpha;
 use crate::ArteryError;
 use crate::material::NeoHookean;
 use crate::prestress::{PrestressParams, compute_prestress};
+use iga::newton::{LoadPath, LoadPathParams};
+
 use crate::wall::{Constraint, Loads, NewtonParams, State, Wall, predict};
 
 /// 1 mmHg in dyn/cm².
@@ -126,26 +128,28 @@ fn lame(quick: bool) -> Result<Vec<Check>, ArteryError> {
             "{nr} x {nt} x 1 per patch, {} elements",
             wall.num_elements()
         );
-        out.push(Check::new(
-            "lame",
-            format!("u_r(a) [{mesh}]"),
-            ua,
-            ur(ra),
-            tol_u,
+        // Reached on the checked meshes: u_r within 4.7e-5–8.0e-5 (the plane-strain model's
+        // small geometric nonlinearity), σ_θθ(a) 2.6e-3 at 12 radial elements, 7.0e-4 at 24:
+        // guards about 3 × that.
+        let (guard_u, guard_s) = (2.5e-4, if nr >= 24 { 2.1e-3 } else { 8e-3 });
+        let guarded = |c: Check, g: f64| if checked { c.guard(g) } else { c };
+        out.push(guarded(
+            Check::new("lame", format!("u_r(a) [{mesh}]"), ua, ur(ra), tol_u),
+            guard_u,
         ));
-        out.push(Check::new(
-            "lame",
-            format!("u_r(b) [{mesh}]"),
-            ub,
-            ur(rb),
-            tol_u,
+        out.push(guarded(
+            Check::new("lame", format!("u_r(b) [{mesh}]"), ub, ur(rb), tol_u),
+            guard_u,
         ));
-        out.push(Check::new(
-            "lame",
-            format!("sigma_tt(a) [{mesh}]"),
-            sa,
-            big_a + big_b / (ra * ra),
-            tol_s,
+        out.push(guarded(
+            Check::new(
+                "lame",
+                format!("sigma_tt(a) [{mesh}]"),
+                sa,
+                big_a + big_b / (ra * ra),
+                tol_s,
+            ),
+            guard_s,
         ));
     }
     Ok(out)
@@ -234,28 +238,49 @@ fn inflation(quick: bool) -> Result<Vec<Check>, ArteryError> {
     let mut p_prev = 0.0;
     for stretch in [1.1, 1.2, 1.3] {
         let p = inflation_pressure(&mat, a, b, stretch, 4000);
-        // Continuation in four increments from the previous converged state.
-        for k in 1..=4 {
-            let pk = p_prev + (p - p_prev) * k as f64 / 4.0;
-            let loads = Loads {
-                pressure: vec![("inner".into(), pk)],
-                ..Loads::default()
-            };
-            wall.solve_static(&mut u, &loads, &NewtonParams::default())?;
-        }
+        // The load path from the previous converged state, in quarters of the increment (a
+        // quarter whose Newton fails is halved and retried).
+        let path = LoadPath {
+            params: LoadPathParams {
+                first: 0.25,
+                max: 0.25,
+                ..LoadPathParams::default()
+            },
+        };
+        path.run(
+            &mut u,
+            |f, u| {
+                let loads = Loads {
+                    pressure: vec![("inner".into(), p_prev + (p - p_prev) * f)],
+                    ..Loads::default()
+                };
+                wall.solve_static(u, &loads, &NewtonParams::default())
+                    .map(|i| iga::newton::NewtonInfo {
+                        iterations: i.residuals.len().saturating_sub(1),
+                        ..Default::default()
+                    })
+            },
+            |_, _| {},
+        )
+        .map_err(|(e, _)| e)?;
         p_prev = p;
         let (ra, ua, _) = radial_probe(&wall, &u, 0.0)?;
-        out.push(Check::new(
-            "inflation",
-            format!(
-                "inner radius / a at p = {:.1} mmHg [{} elements]",
-                p / MMHG,
-                wall.num_elements()
-            ),
-            (ra + ua) / ra,
-            stretch,
-            5e-3,
-        ));
+        // The error on the displacement u_r(a) = (λ − 1) a, not on the stretch. Reached:
+        // 1.2e-6, 9e-7, 7.4e-7 (120 elements), 2.4e-5, 1.9e-5, 1.7e-5 (36, quick).
+        out.push(
+            Check::new(
+                "inflation",
+                format!(
+                    "u_r(a) at p = {:.1} mmHg (inner stretch {stretch}) [{} elements]",
+                    p / MMHG,
+                    wall.num_elements()
+                ),
+                ua,
+                (stretch - 1.0) * ra,
+                5e-3,
+            )
+            .guard(if quick { 7e-5 } else { 4e-6 }),
+        );
     }
     Ok(out)
 }
@@ -372,7 +397,9 @@ fn prestress(quick: bool) -> Result<Vec<Check>, ArteryError> {
             loaded / free,
             0.0,
             1e-3,
-        ),
+        )
+        // Reached: 2.4e-7, 7.4e-7 (quick).
+        .guard(if quick { 2.2e-6 } else { 7e-7 }),
         Check::new(
             "prestress",
             "inner radial displacement after unloading < 0 (reported 0 = pass)",
@@ -421,13 +448,17 @@ fn breathing(_quick: bool) -> Result<Vec<Check>, ArteryError> {
             } else {
                 0.0
             };
-            out.push(Check::new(
-                "breathing",
-                format!("undamped frequency, rad/s (Δt = T/{per_period})"),
-                measured,
-                omega,
-                1e-2,
-            ));
+            out.push(
+                Check::new(
+                    "breathing",
+                    format!("undamped frequency, rad/s (Δt = T/{per_period})"),
+                    measured,
+                    omega,
+                    1e-2,
+                )
+                // Reached: 6.0e-4.
+                .guard(1.8e-3),
+            );
         } else {
             // Successive maxima (parabolic interpolation): ratio e^{−c T_d/2}.
             let mut peaks = Vec::new();
@@ -449,13 +480,17 @@ fn breathing(_quick: bool) -> Result<Vec<Check>, ArteryError> {
             } else {
                 0.0
             };
-            out.push(Check::new(
-                "breathing",
-                format!("decay rate with C_damp = {c:.0} 1/s, 1/s"),
-                rate,
-                c / 2.0,
-                1e-2,
-            ));
+            out.push(
+                Check::new(
+                    "breathing",
+                    format!("decay rate with C_damp = {c:.0} 1/s, 1/s"),
+                    rate,
+                    c / 2.0,
+                    1e-2,
+                )
+                // Reached: 4.0e-4.
+                .guard(1.2e-3),
+            );
         }
     }
     Ok(out)

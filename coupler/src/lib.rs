@@ -1,7 +1,8 @@
 //! # coupler: the `valsalva` command
 //!
 //! The coupler starts the participants a case names, supervises them, and drives the coupled
-//! generalized-α time loop (DESIGN.md §3): coupling iterations on every interface with a
+//! generalized-α time loop, all processes at the same levels n + αf and n + αm with one
+//! parameter set (see `timeint`): coupling iterations on every interface with a
 //! convergence test per field, acceleration per group of fields, the semi-implicit update of
 //! the fluid–shell multiplier, and the results (`summary.json`, `interface.h5`).
 //!

@@ -207,7 +207,9 @@ fn chain_energy(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             drift,
             0.0,
             1e-10,
-        ),
+        )
+        // Reached: 1.5e-14 over 1,000 steps, 6.0e-15 over 200.
+        .guard(1e-13),
         Row::at_most(
             "spring-chain-energy",
             "mean coupling iterations per step",
@@ -246,17 +248,22 @@ fn chain_rate(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     let mut rows = Vec::new();
     for j in 1..errors.len() {
         let rate = (errors[j - 1] / errors[j]).log2();
-        rows.push(Row::new(
-            "spring-chain-rate",
-            format!(
-                "rate of ‖x − x_exact‖ at t = 2, Δt {} → {}, ρ∞ = 0.5",
-                DT0 / f64::from(1u32 << (j - 1)),
-                DT0 / f64::from(1u32 << j)
-            ),
-            rate,
-            2.0,
-            0.05,
-        ));
+        rows.push(
+            Row::new(
+                "spring-chain-rate",
+                format!(
+                    "rate of ‖x − x_exact‖ at t = 2, Δt {} → {}, ρ∞ = 0.5",
+                    DT0 / f64::from(1u32 << (j - 1)),
+                    DT0 / f64::from(1u32 << j)
+                ),
+                rate,
+                2.0,
+                0.05,
+            )
+            // Reached: |rate − 2| = 1.5e-2, 3.9e-3, 1.1e-3, 3.6e-4 over the four halvings
+            // (shrinking by about 4 each): guard 3 × that.
+            .guard(3.0 * 1.5e-2 / 4f64.powi(j as i32 - 1)),
+        );
     }
     Ok(rows)
 }
@@ -300,13 +307,17 @@ fn chain_damping(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     // The closed-form amplification matrix of the parameters, not the integrator stepped.
     let p = timeint::GenAlpha::from_rho_inf(rho);
     let reference = timeint::amplification::second_order_radius(omega_dt, &p);
-    Ok(vec![Row::new(
-        "spring-chain-damping",
-        format!("decay per step of the highest mode, ωΔt = {omega_dt}, ρ∞ = {rho}"),
-        measured,
-        reference,
-        0.01,
-    )])
+    Ok(vec![
+        Row::new(
+            "spring-chain-damping",
+            format!("decay per step of the highest mode, ωΔt = {omega_dt}, ρ∞ = {rho}"),
+            measured,
+            reference,
+            0.01,
+        )
+        // Reached: 3.3e-5 fitted over 70 steps, 1.8e-3 over 30 (quick).
+        .guard(if quick { 5.5e-3 } else { 1e-4 }),
+    ])
 }
 
 fn dal(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
@@ -363,38 +374,53 @@ fn dal(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             dt0 / f64::from(1u32 << (j - 1)),
             dt0 / f64::from(1u32 << j)
         );
-        rows.push(Row::new(
-            "dal-masses",
-            format!("rate of max |λ − F_exact|/max|F|, {dts}"),
-            rate(&lam_err, j),
-            1.0,
-            0.1,
-        ));
-        rows.push(Row::new(
-            "dal-masses",
-            format!("rate of max |u_f − u_s|, {dts}"),
-            rate(&mismatch, j),
-            2.0,
-            0.1,
-        ));
-        rows.push(Row::new(
-            "dal-masses",
-            format!("rate of max |x_s − x_exact|, {dts}"),
-            rate(&x_err, j),
-            2.0,
-            0.1,
-        ));
+        // Reached on the first halving: |rate − expected| = 4.0e-3 (λ), 2.5e-3 (mismatch),
+        // 9.7e-4 (x_s), shrinking by about 4, 4 and 2 per halving: guards 3 × that.
+        let g = |first: f64, factor: f64| 3.0 * first / factor.powi(j as i32 - 1);
+        rows.push(
+            Row::new(
+                "dal-masses",
+                format!("rate of max |λ − F_exact|/max|F|, {dts}"),
+                rate(&lam_err, j),
+                1.0,
+                0.1,
+            )
+            .guard(g(4.0e-3, 4.0)),
+        );
+        rows.push(
+            Row::new(
+                "dal-masses",
+                format!("rate of max |u_f − u_s|, {dts}"),
+                rate(&mismatch, j),
+                2.0,
+                0.1,
+            )
+            .guard(g(2.5e-3, 4.0)),
+        );
+        rows.push(
+            Row::new(
+                "dal-masses",
+                format!("rate of max |x_s − x_exact|, {dts}"),
+                rate(&x_err, j),
+                2.0,
+                0.1,
+            )
+            .guard(g(9.7e-4, 2.0)),
+        );
     }
     let e0 = 0.5 * (mf + ms) * v0 * v0;
-    rows.push(Row::at_most(
-        "dal-masses",
-        format!(
-            "energy dissipated by the penalty / initial energy, Δt = {}",
-            dt0 / f64::from(1u32 << (runs - 1))
-        ),
-        diss[runs - 1] / e0,
-        1e-3,
-    ));
+    let dt_last = dt0 / f64::from(1u32 << (runs - 1));
+    rows.push(
+        Row::new(
+            "dal-masses",
+            format!("energy dissipated by the penalty / initial energy, Δt = {dt_last}"),
+            diss[runs - 1] / e0,
+            0.0,
+            1e-3,
+        )
+        // Reached: 4.75e-7 at Δt 1e-3 and 7.44e-9 at 2.5e-4 (as Δt³): guard 3 × that.
+        .guard(3.0 * 4.75e-7 * (dt_last / 1e-3).powi(3)),
+    );
     Ok(rows)
 }
 
@@ -444,13 +470,17 @@ fn tube(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         c01.coupling.max_iterations = 2000;
         c01.output.history = false;
         let sum = ok(s.run(&c01, "elastic-tube-1d-constant"))?;
-        rows.push(Row::new(
-            "elastic-tube-1d",
-            "constant relaxation 0.01: mean iterations (preCICE: 313)",
-            sum.mean_iterations,
-            313.0,
-            0.02,
-        ));
+        rows.push(
+            Row::new(
+                "elastic-tube-1d",
+                "constant relaxation 0.01: mean iterations (preCICE: 313)",
+                sum.mean_iterations,
+                313.0,
+                0.02,
+            )
+            // Reached: 312.99 (3.2e-5).
+            .guard(1e-3),
+        );
         // The reference run of preCICE 3.4.1 capped Aitken at 500 iterations per window.
         let mut ait = case.clone();
         ait.coupling.acceleration[0].method = Method::Aitken;

@@ -1,4 +1,4 @@
-//! Steady pipe flow at Re 100 (R 0.5, L 5, parabolic inflow; the DOLFINx comparison of issue 5):
+//! Steady pipe flow at Re 100 (R 0.5, L 5, parabolic inflow; the setup of the DOLFINx 0.11 comparison, measured outside this repository):
 //! `cargo run --release -p fluid-proc --example pipe_bench -- M NZ [THREADS] [parallel]` prints
 //! unknowns, the pressure-drop error (over 1 < z < 4, and the largest over its unit slabs),
 //! Newton iterations and seconds per Newton iteration. `parallel` takes the parallel-outflow

@@ -72,8 +72,7 @@
 //! (u_{n+αf} = v on the wall), and `lumen_force` returns the consistent nodal force of the
 //! fluid on those nodes at n + αf ([`FluidSolver::boundary_nodal_forces`]; zero at t = 0).
 //! Probes and planes are located once, in the reference mesh: on a moving mesh they follow
-//! the mesh's points. The walls are rigid here (mesh motion from the artery arrives with the coupled
-//! valve runs).
+//! the mesh's points. Without `wall` the walls are rigid.
 
 use std::path::PathBuf;
 

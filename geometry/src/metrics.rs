@@ -48,7 +48,7 @@ pub fn area_and_curvature(s: &NurbsSurface<3>, n: usize) -> (f64, (f64, f64)) {
     (area, (kmin, kmax))
 }
 
-/// The design metrics of one leaflet (issue 7).
+/// The design metrics of one leaflet.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LeafletMetrics {
     /// Free-edge length (cm).

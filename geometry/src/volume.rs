@@ -682,10 +682,15 @@ mod tests {
         eprintln!("{s:?}");
         assert_eq!(s.lumen_elements, (6 * 6 + 4 * 6 * 4) * 31);
         assert_eq!(s.wall_elements, 4 * 6 * 31);
+        // The targets (scaled Jacobian ≥ 0.2, volume within 5e-3), and guards near what is
+        // reached: 0.646 / 0.966, −3.5e-5.
         assert!(s.min_scaled_jacobian_lumen > 0.2, "{s:?}");
         assert!(s.min_scaled_jacobian_wall > 0.2, "{s:?}");
+        assert!(s.min_scaled_jacobian_lumen > 0.6, "{s:?}");
+        assert!(s.min_scaled_jacobian_wall > 0.9, "{s:?}");
         assert!(s.interface_gap <= 1e-12, "{s:?}");
         assert!(s.volume_error.abs() < 5e-3, "{s:?}");
+        assert!(s.volume_error.abs() < 1.1e-4, "{s:?}");
         // The enclosed volume is the root's: ∫∫ ½ r² dθ dz, to the surface's accuracy.
         let (z0, z1) = root.z_range();
         let g = GaussLegendre::new(8);
@@ -863,5 +868,9 @@ mod tests {
         assert!(s.min_scaled_jacobian_lumen >= 0.2, "{s:?}");
         assert!(s.min_scaled_jacobian_wall >= 0.2, "{s:?}");
         assert!(s.volume_error.abs() < 5e-3, "{s:?}");
+        // Guards near what is reached: 0.619 / 0.957, −3.5e-5.
+        assert!(s.min_scaled_jacobian_lumen > 0.58, "{s:?}");
+        assert!(s.min_scaled_jacobian_wall > 0.9, "{s:?}");
+        assert!(s.volume_error.abs() < 1.1e-4, "{s:?}");
     }
 }

@@ -1,7 +1,6 @@
 //! The shell's rungs of the verification ladder (`shell-proc verify`, run by `valsalva verify
-//! shell-*`), each against a published or closed-form reference
-//! (`shared/reference/benchmarks.md`). Every check has a quick version (the tests) and a full
-//! one.
+//! shell-*`), each against a published or closed-form reference (the source of each is named
+//! in its row below). Every check has a quick version (the tests) and a full one.
 //!
 //! | check | asserts |
 //! |---|---|
@@ -200,13 +199,18 @@ fn scordelis_lo(quick: bool) -> Result<Vec<Check>, ShellError> {
     let mut rows = Vec::new();
     for &n in meshes {
         let w = scordelis_lo_deflection(3, n)?;
-        rows.push(Check::new(
-            "scordelis-lo",
-            format!("free-edge midpoint deflection, cubic {n}×{n} (quarter)"),
-            w,
-            0.3006,
-            0.01,
-        ));
+        rows.push(
+            Check::new(
+                "scordelis-lo",
+                format!("free-edge midpoint deflection, cubic {n}×{n} (quarter)"),
+                w,
+                0.3006,
+                0.01,
+            )
+            // Reached: 1.8e-3 at 4×4, 5.2e-5 at 8×8 and 2.5e-5 from 16×16 on (the reference's
+            // own rounding to 0.3006).
+            .guard(if n <= 4 { 5.3e-3 } else { 1.6e-4 }),
+        );
     }
     Ok(rows)
 }
@@ -232,13 +236,17 @@ fn pinched_cylinder(quick: bool) -> Result<Vec<Check>, ShellError> {
         sym("u1", 0),
     ];
     let d = linear_displacement(s, (3e6, 0.3, 3.0), &constraints, &loads, [1.0, 1.0])?;
-    Ok(vec![Check::new(
-        "pinched-cylinder",
-        format!("radial displacement under the load, degree {p} {n}×{n} (1/8)"),
-        -d[1],
-        1.8248e-5,
-        0.02,
-    )])
+    Ok(vec![
+        Check::new(
+            "pinched-cylinder",
+            format!("radial displacement under the load, degree {p} {n}×{n} (1/8)"),
+            -d[1],
+            1.8248e-5,
+            0.02,
+        )
+        // Reached: 8.6e-4 at 32×32 (6.3e-3 at 12×12, within 3 × of the tolerance).
+        .guard(if n >= 32 { 2.6e-3 } else { 0.02 }),
+    ])
 }
 
 fn hemisphere(quick: bool) -> Result<Vec<Check>, ShellError> {
@@ -275,13 +283,17 @@ fn hemisphere(quick: bool) -> Result<Vec<Check>, ShellError> {
         &loads,
         [0.0, 0.0],
     )?;
-    Ok(vec![Check::new(
-        "hemisphere",
-        format!("radial displacement at a load point, degree {p} {n}×{n} (quarter)"),
-        d[0],
-        0.0924,
-        0.02,
-    )])
+    Ok(vec![
+        Check::new(
+            "hemisphere",
+            format!("radial displacement at a load point, degree {p} {n}×{n} (quarter)"),
+            d[0],
+            0.0924,
+            0.02,
+        )
+        // Reached: 6.7e-5 with quartics at 24×24 (6.4e-3 with cubics at 12×12).
+        .guard(if n >= 24 { 2e-4 } else { 0.02 }),
+    ])
 }
 
 /// Tip displacements (−u, w) of the Sze et al. cantilever under end shear at the given load
@@ -345,20 +357,27 @@ fn cantilever_shear(quick: bool) -> Result<Vec<Check>, ShellError> {
     let tips = cantilever_shear_tip(3, n, 1, &table.map(|t| t.0))?;
     let mut rows = Vec::new();
     for ((f, mu, w), (cu, cw)) in table.iter().zip(tips) {
-        rows.push(Check::new(
-            "cantilever-shear",
-            format!("−u_tip at P/P_max = {f}, cubic {n}×1"),
-            cu,
-            *mu,
-            tol,
-        ));
-        rows.push(Check::new(
-            "cantilever-shear",
-            format!("w_tip at P/P_max = {f}, cubic {n}×1"),
-            cw,
-            *w,
-            tol,
-        ));
+        rows.push(
+            Check::new(
+                "cantilever-shear",
+                format!("−u_tip at P/P_max = {f}, cubic {n}×1"),
+                cu,
+                *mu,
+                tol,
+            )
+            // Reached: at most 1.7e-3 (the table's own four digits), at 8×1 and 16×1.
+            .guard(5e-3),
+        );
+        rows.push(
+            Check::new(
+                "cantilever-shear",
+                format!("w_tip at P/P_max = {f}, cubic {n}×1"),
+                cw,
+                *w,
+                tol,
+            )
+            .guard(5e-3),
+        );
     }
     Ok(rows)
 }
@@ -444,24 +463,32 @@ fn plate_vibration(quick: bool) -> Result<Vec<Check>, ShellError> {
     // Frequency and energy: small amplitude (1e-3 t), ρ∞ = 1, 1,000 steps (10 periods).
     let (omega, w, en) = plate_free_vibration(n, 1e-5, 1.0, 1000, per)?;
     let period = period_in_steps(&w) / per as f64; // in analytic periods
-    rows.push(Check::new(
-        "plate-vibration",
-        format!("first frequency / analytic 2π²√(D/ρt) = {omega:.4} rad/s, cubic {n}×{n}"),
-        1.0 / period,
-        1.0,
-        0.01,
-    ));
+    rows.push(
+        Check::new(
+            "plate-vibration",
+            format!("first frequency / analytic 2π²√(D/ρt) = {omega:.4} rad/s, cubic {n}×{n}"),
+            1.0 / period,
+            1.0,
+            0.01,
+        )
+        // Reached: 3.0e-4 (8×8), 4.1e-4 (4×4).
+        .guard(1.2e-3),
+    );
     let drift = en
         .iter()
         .map(|e| ((e - en[0]) / en[0]).abs())
         .fold(0.0, f64::max);
-    rows.push(Check::new(
-        "plate-vibration",
-        "max relative energy drift over 1,000 steps, ρ∞ = 1",
-        drift,
-        0.0,
-        1e-6,
-    ));
+    rows.push(
+        Check::new(
+            "plate-vibration",
+            "max relative energy drift over 1,000 steps, ρ∞ = 1",
+            drift,
+            0.0,
+            1e-6,
+        )
+        // Reached: 9.8e-10 (8×8), 7.4e-10 (4×4).
+        .guard(3e-9),
+    );
     // Large amplitude (10 t, membrane stiffening), ρ∞ = 0.5: the motion stays bounded — the
     // energy at the step ends never exceeds its initial value (generalized-α dissipates the
     // high modes; its algorithmic energy is not the physical one step by step).
@@ -567,22 +594,30 @@ fn sphere_inflation(quick: bool) -> Result<Vec<Check>, ShellError> {
             .iter()
             .position(|l| (l - want).abs() < 1e-9)
             .expect("on the path");
-        rows.push(Check::new(
-            "sphere-inflation",
-            format!("p at λ = {want}, cubic {n}×{n} (1/8 sphere)"),
-            ps[i],
-            analytic(want),
-            0.005,
-        ));
+        rows.push(
+            Check::new(
+                "sphere-inflation",
+                format!("p at λ = {want}, cubic {n}×{n} (1/8 sphere)"),
+                ps[i],
+                analytic(want),
+                0.005,
+            )
+            // Reached: at most 1.1e-6.
+            .guard(3.3e-6),
+        );
     }
     let pmax = ps.iter().fold(0.0f64, |m, x| m.max(*x));
-    rows.push(Check::new(
-        "sphere-inflation",
-        "limit pressure max p along the path (λ = 7^(1/6) on it)",
-        pmax,
-        analytic(7f64.powf(1.0 / 6.0)),
-        0.005,
-    ));
+    rows.push(
+        Check::new(
+            "sphere-inflation",
+            "limit pressure max p along the path (λ = 7^(1/6) on it)",
+            pmax,
+            analytic(7f64.powf(1.0 / 6.0)),
+            0.005,
+        )
+        // Reached: 1.3e-7.
+        .guard(4e-7),
+    );
     Ok(rows)
 }
 
@@ -594,6 +629,19 @@ pub fn fung_tube_pressure(c0: f64, c1: f64, c2: f64, t: f64, r: f64, l: f64) -> 
     let x = (l - 1.0 / l).powi(2);
     let d1 = 0.5 * c0 + c1 * c2 * x * (c2 * x * x).exp();
     2.0 * t / r * d1 * (1.0 - l.powi(-4))
+}
+
+/// The error the Fung tube rows reached when they were written, by thickness and stretch.
+fn fung_reached(t: f64, l: f64) -> f64 {
+    if t < 0.01 {
+        return 9.4e-5;
+    }
+    match (l * 100.0).round() as i64 {
+        105 => 1.1e-4,
+        110 => 2.4e-4,
+        115 => 8.2e-4,
+        _ => 3.0e-3,
+    }
 }
 
 fn fung_tube(quick: bool) -> Result<Vec<Check>, ShellError> {
@@ -625,13 +673,18 @@ fn fung_tube(quick: bool) -> Result<Vec<Check>, ShellError> {
         let targets: Vec<f64> = lambdas.iter().map(|l| (l - 1.0) * r).collect();
         let ps = pressure_path(&mut shell, &loads, 0, 0, &targets)?;
         for (l, p) in lambdas.iter().zip(ps) {
-            rows.push(Check::new(
-                "fung-tube",
-                format!("p at λ = {l}, t = {t}, R = {r}, cubic {n}×1 (quarter, plane strain)"),
-                p,
-                fung_tube_pressure(c0, c1, c2, t, r, *l),
-                0.005,
-            ));
+            rows.push(
+                Check::new(
+                    "fung-tube",
+                    format!("p at λ = {l}, t = {t}, R = {r}, cubic {n}×1 (quarter, plane strain)"),
+                    p,
+                    fung_tube_pressure(c0, c1, c2, t, r, *l),
+                    0.005,
+                )
+                // Reached: the membrane solution's own error, growing as (t/R)² and with λ:
+                // 1.1e-4, 2.4e-4, 8.2e-4, 3.0e-3 at λ 1.05 … 1.2, 9.4e-5 at λ 1.25 with t/10.
+                .guard(3.0 * fung_reached(t, *l)),
+            );
         }
     }
     Ok(rows)
@@ -717,14 +770,17 @@ fn contact_plates(quick: bool) -> Result<Vec<Check>, ShellError> {
             ca[1],
             1.0,
             0.02,
-        ),
+        )
+        // Reached: round-off (3e-15).
+        .guard(1e-12),
         Check::new(
             "contact-plates",
             format!("CA of the bottom plate, cubic {0}×{0}", 2 * n),
             ca[0],
             1.0,
             0.02,
-        ),
+        )
+        .guard(1e-12),
         Check::new(
             "contact-plates",
             format!(
@@ -1076,13 +1132,17 @@ fn cantilever_moment(quick: bool) -> Result<Vec<Check>, ShellError> {
         if k == steps / 2 {
             // An arc of radius ρ = EI/M through angle L/ρ = π: the tip at x = 0, z = 2ρ.
             let rho = ei / m;
-            rows.push(Check::new(
-                "cantilever-moment",
-                format!("tip height at M_max/2 (half circle): 2EI/M, cubic {n}×1"),
-                tip[1],
-                2.0 * rho,
-                0.01,
-            ));
+            rows.push(
+                Check::new(
+                    "cantilever-moment",
+                    format!("tip height at M_max/2 (half circle): 2EI/M, cubic {n}×1"),
+                    tip[1],
+                    2.0 * rho,
+                    0.01,
+                )
+                // Reached: 1.6e-4 (16×1), 1.7e-4 (32×1).
+                .guard(5e-4),
+            );
         }
         if k == steps {
             let dist = (tip[0] * tip[0] + tip[1] * tip[1]).sqrt();
@@ -1094,6 +1154,9 @@ fn cantilever_moment(quick: bool) -> Result<Vec<Check>, ShellError> {
                 dist / l,
                 0.0,
                 0.01,
+            )
+            // Reached: 2.8e-4 (16×1), 4.5e-4 (32×1).
+            .guard(1.4e-3
             ));
         }
     }

@@ -192,3 +192,79 @@ pub fn last_field_value(out: &Path, participant: &str, field: &str) -> f64 {
         .expect("values");
     *v.last().expect("a recorded step")
 }
+
+#[cfg(test)]
+mod architecture {
+    //! The dependency rules of ARCHITECTURE.md, read off `cargo metadata` so they stay true.
+
+    use std::collections::{BTreeMap, BTreeSet};
+
+    /// Workspace package → the workspace packages it depends on (normal dependencies) and those
+    /// it uses in dev-dependencies.
+    fn graph() -> BTreeMap<String, (BTreeSet<String>, BTreeSet<String>)> {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let out = std::process::Command::new(cargo)
+            .args(["metadata", "--format-version", "1", "--no-deps"])
+            .current_dir(super::repo())
+            .output()
+            .expect("cargo metadata");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let m: serde_json::Value = serde_json::from_slice(&out.stdout).expect("metadata JSON");
+        let members: BTreeSet<String> = m["packages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["name"].as_str().unwrap().to_string())
+            .collect();
+        let mut g = BTreeMap::new();
+        for p in m["packages"].as_array().unwrap() {
+            let (mut normal, mut dev) = (BTreeSet::new(), BTreeSet::new());
+            for d in p["dependencies"].as_array().unwrap() {
+                let name = d["name"].as_str().unwrap().to_string();
+                if !members.contains(&name) {
+                    continue;
+                }
+                match d["kind"].as_str() {
+                    Some("dev") => dev.insert(name),
+                    _ => normal.insert(name),
+                };
+            }
+            g.insert(p["name"].as_str().unwrap().to_string(), (normal, dev));
+        }
+        g
+    }
+
+    #[test]
+    fn the_crate_graph_keeps_the_documented_rules() {
+        let g = graph();
+        let deps = |p: &str| -> BTreeSet<&str> {
+            let (n, d) = &g[p];
+            n.iter().chain(d).map(String::as_str).collect()
+        };
+        let allowed = |p: &str, ok: &[&str]| {
+            let extra: Vec<&str> = deps(p).into_iter().filter(|d| !ok.contains(d)).collect();
+            assert!(
+                extra.is_empty(),
+                "{p} depends on {extra:?}; allowed: {ok:?}"
+            );
+        };
+        // The time integrator and the spline core stand alone.
+        allowed("timeint", &[]);
+        allowed("iga", &[]);
+        // protocol knows no numerics: only the integrator's parameter type it carries.
+        allowed("protocol", &["timeint"]);
+        allowed("geometry", &["iga"]);
+        // Solvers: protocol, the integrator, the spline core (and the geometry pipeline);
+        // never the coupler, never the stubs.
+        for s in ["fluid-proc", "artery-proc", "shell-proc"] {
+            allowed(s, &["protocol", "timeint", "iga", "geometry"]);
+        }
+        allowed("stubs", &["protocol", "timeint"]);
+        // The coupler never links a physics solver.
+        allowed("coupler", &["protocol", "timeint", "stubs", "geometry"]);
+    }
+}

@@ -279,8 +279,9 @@ fn sigterm_stops_the_children_and_keeps_the_results() {
 
 #[test]
 fn a_failing_participant_is_named_with_its_message() {
-    // The fluid's real solver is not there yet: asking for it is a clear error, reported by the
-    // participant and relayed by the coupler.
+    // The 1-D tube's fluid parameters are not the 3-D fluid solver's: asking the solver to run
+    // them is a clear error (naming the parameter), reported by the participant and relayed
+    // by the coupler.
     let dir = scratch("solver-missing");
     let o = valsalva()
         .arg("run")

@@ -196,13 +196,19 @@ pub(super) fn disk_check(quick: bool) -> Result<Vec<Check>, FluidError> {
     for &(steps, m) in transient {
         let d = immersed_disk_transient(m, 10, 10.0 * MMHG, 1e-4, steps, 2e-3)?;
         let mesh = format!("{m}×{m}×10 per patch, {steps} steps of 1e-4 s");
-        out.push(Check::new(
-            "immersed-disk",
-            format!("largest |flow| / open-pipe flow at 10 mmHg after the ramp (≤ 1 %), {mesh}"),
-            d.largest_leak / d.open,
-            0.0,
-            1e-2,
-        ));
+        out.push(
+            Check::new(
+                "immersed-disk",
+                format!(
+                    "largest |flow| / open-pipe flow at 10 mmHg after the ramp (≤ 1 %), {mesh}"
+                ),
+                d.largest_leak / d.open,
+                0.0,
+                1e-2,
+            )
+            // Reached: 2.2e-4 (3 × 3), 2.1e-4 (4 × 4).
+            .guard(6.6e-4),
+        );
         out.push(Check::new(
             "immersed-disk",
             format!("time-mean λ over the hold / Δp (reported), {mesh}"),
@@ -225,13 +231,17 @@ pub(super) fn disk_check(quick: bool) -> Result<Vec<Check>, FluidError> {
             0.0,
             tol,
         ));
-        out.push(Check::new(
-            "immersed-disk",
-            format!("fluid velocity at the moving disk, cm/s, {mesh}"),
-            d.dragged.0,
-            d.dragged.1,
-            1e-2,
-        ));
+        out.push(
+            Check::new(
+                "immersed-disk",
+                format!("fluid velocity at the moving disk, cm/s, {mesh}"),
+                d.dragged.0,
+                d.dragged.1,
+                1e-2,
+            )
+            // Reached: 2.1e-3–2.2e-3.
+            .guard(6.6e-3),
+        );
     }
     Ok(out)
 }

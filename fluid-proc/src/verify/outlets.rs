@@ -68,13 +68,17 @@ pub(super) fn resistance_check(quick: bool) -> Result<Vec<Check>, FluidError> {
         // p_in such that Re ≈ 3 on the diameter (the entrance's kinetic-energy loss, of order
         // ρU², stays below 1e-3 of p_in).
         let r = resistance(m, nz, 2.0, 20.0, &NewtonParams::default())?;
-        out.push(Check::new(
-            "resistance",
-            format!("steady Q, cm³/s ({m}×{m}×{nz} per patch)"),
-            r.flow,
-            r.flow_exact,
-            1e-2,
-        ));
+        out.push(
+            Check::new(
+                "resistance",
+                format!("steady Q, cm³/s ({m}×{m}×{nz} per patch)"),
+                r.flow,
+                r.flow_exact,
+                1e-2,
+            )
+            // Reached: 1.0e-3 (3 × 3 × 10), 2.2e-3 (4 × 4 × 20).
+            .guard(if m <= 3 { 3e-3 } else { 6.6e-3 }),
+        );
         out.push(Check::at_most(
             "resistance",
             "Newton iterations (at most 6)",
@@ -140,6 +144,15 @@ pub(super) fn windkessel_check(quick: bool) -> Result<Vec<Check>, FluidError> {
                 0.0,
                 5e-3,
             )
+            // Reached: 6.4e-5 (T/200, ρ∞ 1: second order's constant), 4.0e-3 (T/200, ρ∞ 0.5),
+            // 9.5e-5 (T/8600, ρ∞ 0.5).
+            .guard(if rho == 1.0 {
+                2e-4
+            } else if steps >= 8600 {
+                3e-4
+            } else {
+                5e-3
+            })
         })
         .collect())
 }

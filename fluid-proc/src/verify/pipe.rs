@@ -126,40 +126,64 @@ pub(super) fn poiseuille_check(quick: bool) -> Result<Vec<Check>, FluidError> {
     for &(m, nz, outlet, checked) in meshes {
         let r = poiseuille(m, nz, 100.0, outlet, &NewtonParams::default())?;
         let tol = |t: f64| if checked { t } else { f64::INFINITY };
+        // Regression guards, about 3 × the errors reached (Δp, u_c, slab ∂p/∂z); none where
+        // that exceeds the tolerance (traction-free outlet at 3 × 3 × 5: 3.1e-3 and 3.1e-3).
+        let (g_dp, g_u, g_slab) = match (m, outlet) {
+            (3, TractionFree) if nz >= 15 => (3.2e-3, 4.3e-3, 1.0),
+            (4, TractionFree) => (2.1e-3, 2.4e-3, 1.0),
+            (6, TractionFree) => (1.1e-3, 4e-4, 1.0),
+            (4, Parallel) if nz <= 5 => (1.7e-5, 2.2e-3, 3.7e-4),
+            (4, Parallel) => (1.8e-4, 2.3e-3, 2.8e-4),
+            _ => (1.0, 1.0, 1.0),
+        };
         let mesh = format!(
             "{} elements, {} unknowns, {outlet:?} outlet",
             r.elements, r.dofs
         );
-        out.push(Check::new(
-            "poiseuille",
-            format!("Δp(z 1→4), {mesh}"),
-            r.pressure_drop,
-            r.pressure_drop_exact,
-            tol(5e-3),
-        ));
-        out.push(Check::new(
-            "poiseuille",
-            format!("centreline u_z, {mesh}"),
-            r.centreline,
-            r.centreline_exact,
-            tol(5e-3),
-        ));
-        out.push(Check::new(
-            "poiseuille",
-            format!("outflow, {mesh}"),
-            r.outflow,
-            r.inflow,
-            tol(1e-6),
-        ));
-        if outlet == Parallel {
-            // The DOLFINx pressure-drop error at 39,000 unknowns (issue 5), on every unit slab.
-            out.push(Check::new(
+        out.push(
+            Check::new(
                 "poiseuille",
-                format!("largest unit-slab ∂p/∂z error, {mesh}"),
-                r.slab_error,
-                0.0,
-                tol(3.7e-4),
-            ));
+                format!("Δp(z 1→4), {mesh}"),
+                r.pressure_drop,
+                r.pressure_drop_exact,
+                tol(5e-3),
+            )
+            .guard(g_dp),
+        );
+        out.push(
+            Check::new(
+                "poiseuille",
+                format!("centreline u_z, {mesh}"),
+                r.centreline,
+                r.centreline_exact,
+                tol(5e-3),
+            )
+            .guard(g_u),
+        );
+        out.push(
+            Check::new(
+                "poiseuille",
+                format!("outflow, {mesh}"),
+                r.outflow,
+                r.inflow,
+                tol(1e-6),
+            )
+            // Reached: at most 1.9e-8 (the Newton tolerance's share).
+            .guard(6e-8),
+        );
+        if outlet == Parallel {
+            // The DOLFINx pressure-drop error at 39,000 unknowns (measured with DOLFINx 0.11,
+            // P2–P1 + MUMPS, outside this repository), on every unit slab.
+            out.push(
+                Check::new(
+                    "poiseuille",
+                    format!("largest unit-slab ∂p/∂z error, {mesh}"),
+                    r.slab_error,
+                    0.0,
+                    tol(3.7e-4),
+                )
+                .guard(g_slab),
+            );
         }
     }
     Ok(out)
@@ -439,15 +463,21 @@ pub(super) fn ale_check(quick: bool) -> Result<Vec<Check>, FluidError> {
         moving.complex_distance(&fixed),
         0.0,
         e_fixed,
-    )];
+    )
+    // Reached: 5.9e-4 at T/64, 1.9e-3 at T/32.
+    .guard(if steps >= 64 { 1.8e-3 } else { 5.8e-3 })];
     let (du, dp) = uniform_on_moving_mesh(2, if quick { 5 } else { 20 })?;
-    out.push(Check::new(
-        "ale",
-        "uniform flow on a moving mesh: max |u − U|, cm/s",
-        du,
-        0.0,
-        1e-10,
-    ));
+    out.push(
+        Check::new(
+            "ale",
+            "uniform flow on a moving mesh: max |u − U|, cm/s",
+            du,
+            0.0,
+            1e-10,
+        )
+        // Reached: 5.1e-14.
+        .guard(2e-13),
+    );
     out.push(Check::new(
         "ale",
         "uniform flow on a moving mesh: max |p|, dyn/cm²",
@@ -468,24 +498,37 @@ pub(super) fn womersley_check(quick: bool) -> Result<Vec<Check>, FluidError> {
     for &(m, steps, periods) in runs {
         let r = womersley(m, steps, periods)?;
         let what = format!("{} unknowns, T/{steps}", r.dofs);
-        out.push(Check::new(
-            "womersley",
-            format!("centreline amplitude, cm/s, {what}"),
-            r.amplitude.0,
-            r.amplitude.1,
-            2e-2,
-        ));
+        // Reached: amplitude within 4.5e-3 (3 × 3 per patch, T/32), 3.7e-3 (T/64), 2.9e-3
+        // (4 × 4, T/64); phase within 0.011°, 0.022°, 0.18°.
+        let (g_amp, g_phase) = match (m, steps) {
+            (3, 32) => (1.35e-2, 0.033),
+            (3, _) => (1.1e-2, 0.066),
+            _ => (8.6e-3, 0.55),
+        };
+        out.push(
+            Check::new(
+                "womersley",
+                format!("centreline amplitude, cm/s, {what}"),
+                r.amplitude.0,
+                r.amplitude.1,
+                2e-2,
+            )
+            .guard(g_amp),
+        );
         // The phase error in degrees, as an absolute error against 0.
-        out.push(Check::new(
-            "womersley",
-            format!(
-                "centreline phase error, degrees (analytic {:.2}°), {what}",
-                r.phase.1
-            ),
-            r.phase.0 - r.phase.1,
-            0.0,
-            3.0,
-        ));
+        out.push(
+            Check::new(
+                "womersley",
+                format!(
+                    "centreline phase error, degrees (analytic {:.2}°), {what}",
+                    r.phase.1
+                ),
+                r.phase.0 - r.phase.1,
+                0.0,
+                3.0,
+            )
+            .guard(g_phase),
+        );
     }
     Ok(out)
 }
