@@ -341,6 +341,173 @@ impl LoadPath {
     }
 }
 
+/// A system whose loads scale with a factor λ, for [`arc_length`] continuation.
+pub trait LoadedSystem: NonlinearSystem {
+    /// Sets the load factor for the residuals that follow.
+    fn set_load(&mut self, lambda: f64);
+
+    /// ∂r/∂λ at `x` (constrained entries zero) into `q`, at the load factor set.
+    ///
+    /// # Errors
+    /// The system's.
+    fn load_derivative(&mut self, x: &[f64], q: &mut [f64]) -> Result<(), Self::Error>;
+}
+
+/// Parameters of [`arc_length`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArcLengthParams {
+    /// The arc length Δl of a step, in the norm of x (the load factor does not enter:
+    /// Crisfield's cylindrical constraint ‖Δx‖ = Δl).
+    pub length: f64,
+    /// Corrections per step at most.
+    pub max_iterations: usize,
+    /// A step converges when ‖r‖ ≤ rtol ‖∂r/∂λ‖ + atol (the load's own size).
+    pub rtol: f64,
+    /// Absolute residual tolerance.
+    pub atol: f64,
+    /// Steps at most.
+    pub max_steps: usize,
+    /// A step that fails is retried with half the arc length, down to this.
+    pub min_length: f64,
+}
+
+/// One converged point of an [`arc_length`] path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArcPoint {
+    /// The load factor λ.
+    pub lambda: f64,
+    /// Corrections the step took.
+    pub iterations: usize,
+}
+
+/// Follows the equilibrium path r(x, λ) = 0 from the converged (x, λ) by arc-length
+/// continuation (Riks; Crisfield's cylindrical form), which passes limit points of the load
+/// where load control stalls. Per step: the predictor along the tangent δx_q = −J⁻¹ ∂r/∂λ with
+/// Δλ = ±Δl/‖δx_q‖ (the sign that keeps going the way the path went), then corrections
+/// δx = δx_r + δλ δx_q, δx_r = −J⁻¹ r, with δλ the root of ‖Δx + δx‖ = Δl closer to the
+/// previous increment. `on_point(λ, x)` sees every converged point and returns whether to go
+/// on. `x` and `lambda` end at the last converged point.
+///
+/// # Errors
+/// [`NewtonError::NoConvergence`] when a step fails at the smallest arc length;
+/// [`NewtonError::System`].
+pub fn arc_length<S: LoadedSystem>(
+    sys: &mut S,
+    x: &mut [f64],
+    lambda: &mut f64,
+    p: &ArcLengthParams,
+    mut on_point: impl FnMut(f64, &[f64]) -> bool,
+) -> Result<Vec<ArcPoint>, NewtonError<S::Error>> {
+    let n = x.len();
+    let (mut r, mut q) = (vec![0.0; sys.residual_len()], vec![0.0; sys.residual_len()]);
+    let (mut dr, mut dq) = (vec![0.0; n], vec![0.0; n]);
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+    // The previous increment (direction of travel), and its load part.
+    let mut prev: Option<(Vec<f64>, f64)> = None;
+    let mut points = Vec::new();
+    let mut length = p.length;
+    'steps: while points.len() < p.max_steps {
+        let (x0, l0) = (x.to_vec(), *lambda);
+        // Predictor along the tangent at the converged point.
+        sys.set_load(l0);
+        sys.residual(x, &mut r, true)?;
+        sys.load_derivative(x, &mut q)?;
+        sys.correction(&q, &mut dq)?;
+        let sign = match &prev {
+            Some((dx, dl)) => {
+                if dot(dx, &dq) + dl >= 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            }
+            None => 1.0,
+        };
+        let mut dl = sign * length / dot(&dq, &dq).sqrt().max(f64::MIN_POSITIVE);
+        let mut dx: Vec<f64> = dq.iter().map(|v| dl * v).collect();
+        let mut converged = None;
+        for it in 0..=p.max_iterations {
+            for k in 0..n {
+                x[k] = x0[k] + dx[k];
+            }
+            *lambda = l0 + dl;
+            sys.set_load(*lambda);
+            let tangent = it < p.max_iterations;
+            sys.residual(x, &mut r, tangent)?;
+            sys.load_derivative(x, &mut q)?;
+            let (norm, scale) = (sys.norm(&r), sys.norm(&q));
+            if !norm.is_finite() {
+                break;
+            }
+            if it > 0 && norm <= p.rtol * scale + p.atol {
+                converged = Some(it);
+                break;
+            }
+            if !tangent {
+                break;
+            }
+            sys.correction(&r, &mut dr)?;
+            sys.correction(&q, &mut dq)?;
+            // ‖dx + dr + δλ dq‖² = Δl²: a δλ² + b δλ + c = 0.
+            let w: Vec<f64> = dx.iter().zip(&dr).map(|(a, b)| a + b).collect();
+            let (a, b, c) = (
+                dot(&dq, &dq),
+                2.0 * dot(&dq, &w),
+                dot(&w, &w) - length * length,
+            );
+            let disc = b * b - 4.0 * a * c;
+            if disc < 0.0 || a == 0.0 {
+                break;
+            }
+            let roots = [
+                (-b + disc.sqrt()) / (2.0 * a),
+                (-b - disc.sqrt()) / (2.0 * a),
+            ];
+            // The root whose increment stays closer to the step so far.
+            let score = |d: f64| dot(&dx, &w) + d * dot(&dx, &dq) + dl * (dl + d);
+            let d = if score(roots[0]) >= score(roots[1]) {
+                roots[0]
+            } else {
+                roots[1]
+            };
+            for k in 0..n {
+                dx[k] = w[k] + d * dq[k];
+            }
+            dl += d;
+        }
+        match converged {
+            Some(iterations) => {
+                points.push(ArcPoint {
+                    lambda: *lambda,
+                    iterations,
+                });
+                prev = Some((dx, dl));
+                if !on_point(*lambda, x) {
+                    break 'steps;
+                }
+                if iterations <= 4 {
+                    length = (1.5 * length).min(p.length);
+                }
+            }
+            None => {
+                x.copy_from_slice(&x0);
+                *lambda = l0;
+                length *= 0.5;
+                if length < p.min_length {
+                    return Err(NewtonError::NoConvergence {
+                        iterations: p.max_iterations,
+                        residuals: Vec::new(),
+                        detail: format!(
+                            "arc-length step from λ = {l0:e} failed down to the arc length {length:e}"
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    Ok(points)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -427,5 +594,97 @@ mod tests {
         assert!(info.cuts >= 1);
         assert!(info.factors.windows(2).all(|w| w[1] - w[0] <= 0.3 + 1e-15));
         assert_eq!(seen, info.factors);
+    }
+
+    /// A snap-through in one unknown (the shape of the shallow two-bar truss):
+    /// r = w³ − 3w² + 2w − λ has a limit point at w = 1 − 1/√3, λ = 2/(3√3), and another at
+    /// w = 1 + 1/√3, λ = −2/(3√3): load control stalls at the first; the arc length passes
+    /// both and stays on r = 0.
+    struct Snap {
+        lambda: f64,
+        jac: f64,
+    }
+
+    impl NonlinearSystem for Snap {
+        type Error = String;
+        fn residual_len(&self) -> usize {
+            1
+        }
+        fn residual(&mut self, x: &[f64], r: &mut [f64], _: bool) -> Result<f64, String> {
+            let w = x[0];
+            r[0] = w * w * w - 3.0 * w * w + 2.0 * w - self.lambda;
+            self.jac = 3.0 * w * w - 6.0 * w + 2.0;
+            Ok(0.0)
+        }
+        fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), String> {
+            dx[0] = -r[0] / self.jac;
+            Ok(())
+        }
+    }
+
+    impl LoadedSystem for Snap {
+        fn set_load(&mut self, lambda: f64) {
+            self.lambda = lambda;
+        }
+        fn load_derivative(&mut self, _: &[f64], q: &mut [f64]) -> Result<(), String> {
+            q[0] = -1.0;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn arc_length_passes_both_limit_points() {
+        let mut sys = Snap {
+            lambda: 0.0,
+            jac: 2.0,
+        };
+        let p = ArcLengthParams {
+            length: 0.05,
+            max_iterations: 12,
+            rtol: 1e-12,
+            atol: 1e-14,
+            max_steps: 200,
+            min_length: 1e-6,
+        };
+        let (mut x, mut l) = (vec![0.0], 0.0);
+        let mut path = Vec::new();
+        let pts = arc_length(&mut sys, &mut x, &mut l, &p, |lambda, x| {
+            path.push((x[0], lambda));
+            x[0] < 2.5
+        })
+        .unwrap();
+        assert!(
+            x[0] >= 2.5 && pts.len() > 20,
+            "{x:?} after {} points",
+            pts.len()
+        );
+        // The first limit (a maximum of λ for w < 1) and the second (a minimum for 1 < w < 2).
+        let lmax = path
+            .iter()
+            .filter(|p| p.0 < 1.0)
+            .map(|p| p.1)
+            .fold(f64::MIN, f64::max);
+        let lmin = path
+            .iter()
+            .filter(|p| p.0 > 1.0 && p.0 < 2.0)
+            .map(|p| p.1)
+            .fold(f64::MAX, f64::min);
+        let crit = 2.0 / (3.0 * 3f64.sqrt());
+        // Every point on the curve; the path rose to near the first limit and fell to near the
+        // second (points 0.05 apart in w).
+        for &(w, lambda) in &path {
+            assert!((w * w * w - 3.0 * w * w + 2.0 * w - lambda).abs() < 1e-10);
+        }
+        assert!(
+            lmax <= crit + 1e-12 && lmax > crit - 5e-3,
+            "{lmax} vs {crit}"
+        );
+        assert!(
+            lmin >= -crit - 1e-12 && lmin < -crit + 5e-3,
+            "{lmin} vs {}",
+            -crit
+        );
+        // The path is monotone in w: it never turned back.
+        assert!(path.windows(2).all(|s| s[1].0 > s[0].0));
     }
 }

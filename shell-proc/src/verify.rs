@@ -8,7 +8,7 @@
 //! | `pinched-cylinder` | radial displacement under the load 1.8248e-5 within 2 % |
 //! | `hemisphere` | radial displacement at a load point 0.0924 within 2 % |
 //! | `cantilever-shear` | Sze et al. 2004 tip displacements at P/P_max = 0.2, 0.6, 1 within 1 % |
-//! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere, displacement control through the limit point): p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3, and p_max |
+//! | `sphere-inflation` | incompressible neo-Hookean balloon (1/8 sphere) through its limit point, by displacement control and by arc-length continuation under the pressure alone: p(λ) = 2(t/R)μ(λ⁻¹ − λ⁻⁷) within 0.5 % at λ = 1.2, 1.5, 2, 3 and along the whole arc-length path to λ = 3, and p_max |
 //! | `fung-tube` | long tube (plane strain) of the Fung material of eq. 10: p(λ) = (2t/R) ψ′(I₁)(1 − λ⁻⁴) within 0.5 % up to λ = 1.2 (paper thickness) and 1.25 (a tenth of it) |
 //! | `contact-plates` | a plate pressed onto a larger one: CA of each equals the overlap area within 2 %; the surfaces never cross (min distance > 0) |
 //! | `valve-closure` | three analytic leaflets ([`crate::valve`]) clamped to a rigid cylinder close under 80 mmHg (paper materials, contact, damped quasi-static run): every leaflet coapts; CA over three uniform refinements is reported (these leaflets close along lines, so CA is the r_c band around them and is not required to converge). The leaflets' CAs are reported: the closed state may break the three-fold symmetry (which free edge lies over which), so they are not required to agree |
@@ -25,6 +25,7 @@ use std::f64::consts::PI;
 use iga::curve::NurbsCurve;
 use iga::knots::KnotVector;
 use iga::multipatch::Face;
+use iga::newton::{LoadPath, LoadPathParams};
 use iga::surface::NurbsSurface;
 
 pub use protocol::verify::Check;
@@ -323,23 +324,42 @@ pub fn cantilever_shear_tip(
     )?;
     let mut u = vec![0.0; 3 * shell.num_nodes()];
     let mut out = Vec::new();
-    let steps = 20;
     let mut done = 0.0;
     for &f in fractions {
-        // Load steps of at most 1/steps of P_max.
-        let k = (((f - done) * steps as f64).ceil() as usize).max(1);
-        for i in 1..=k {
-            let lf = done + (f - done) * i as f64 / k as f64;
-            let loads = Loads {
-                edges: vec![EdgeLoad {
-                    patch: 0,
-                    edges: vec![Face::new(0, true)],
-                    force: [0.0, 0.0, lf * pmax / b],
-                }],
-                ..Loads::default()
-            };
-            shell.solve_static(&mut u, &loads, &NewtonParams::default())?;
-        }
+        // The shared load path from the last fraction to this one, in increments of at most
+        // 1/20 of P_max (halved where Newton fails).
+        let span = f - done;
+        let inc = (0.05 / span).min(1.0);
+        let path = LoadPath {
+            params: LoadPathParams {
+                first: inc,
+                max: inc,
+                min: 1e-3 * inc,
+                ..LoadPathParams::default()
+            },
+        };
+        path.run(
+            &mut u,
+            |s, u| {
+                let lf = done + span * s;
+                let loads = Loads {
+                    edges: vec![EdgeLoad {
+                        patch: 0,
+                        edges: vec![Face::new(0, true)],
+                        force: [0.0, 0.0, lf * pmax / b],
+                    }],
+                    ..Loads::default()
+                };
+                shell
+                    .solve_static(u, &loads, &NewtonParams::default())
+                    .map(|i| iga::newton::NewtonInfo {
+                        iterations: i.residuals.len().saturating_sub(1),
+                        ..Default::default()
+                    })
+            },
+            |_, _| {},
+        )
+        .map_err(|(e, _)| e)?;
         done = f;
         let (_, d) = shell.point(0, [1.0, 0.5], &u);
         out.push((-d[0], d[2]));
@@ -618,8 +638,60 @@ fn sphere_inflation(quick: bool) -> Result<Vec<Check>, ShellError> {
         // Reached: 1.3e-7.
         .guard(4e-7),
     );
+    // The same balloon under the pressure alone (no displacement prescribed), through its
+    // limit point by arc-length continuation, to λ = 3.
+    let mut u = vec![0.0; 3 * shell.num_nodes()];
+    let mut p = 0.0;
+    let arc = iga::newton::ArcLengthParams {
+        length: 0.5,
+        max_iterations: 15,
+        rtol: 1e-9,
+        atol: 0.0,
+        max_steps: 400,
+        min_length: 1e-4,
+    };
+    let mut path = Vec::new();
+    shell.solve_arc_length(&mut u, &loads, &mut p, &arc, |p, u| {
+        let l = 1.0 + u[0] / r;
+        path.push((l, p));
+        l < 3.0
+    })?;
+    let worst = path
+        .iter()
+        .map(|(l, p)| (p - analytic(*l)).abs())
+        .fold(0.0f64, f64::max)
+        / analytic(7f64.powf(1.0 / 6.0));
+    let p_top = path.iter().map(|x| x.1).fold(0.0f64, f64::max);
+    let l_end = path.last().map_or(1.0, |x| x.0);
+    rows.push(
+        Check::new(
+            "sphere-inflation",
+            format!(
+                "arc length under the pressure alone: max |p − p(λ)| / p_max over {} points to λ = {l_end:.2}",
+                path.len()
+            ),
+            worst,
+            0.0,
+            0.005,
+        )
+        .guard(ARC_GUARD),
+    );
+    rows.push(
+        Check::new(
+            "sphere-inflation",
+            "arc length: largest p on the path (points 0.5 cm apart) against p_max",
+            p_top,
+            analytic(7f64.powf(1.0 / 6.0)),
+            0.005,
+        )
+        // Reached: 5.0e-6 (the points straddle the limit).
+        .guard(1.5e-5),
+    );
     Ok(rows)
 }
+
+/// The arc-length row's guard: about 3 × the 2.4e-6 reached.
+const ARC_GUARD: f64 = 7.5e-6;
 
 /// p(λ) of a long thin incompressible tube of the Fung law in plane strain (λ_z = 1): with
 /// C = diag(λ², 1, λ⁻²), I₁ − 3 = (λ − 1/λ)², S^θθ = 2ψ′(1 − λ⁻⁴), σ_θθ = λ² S^θθ; the hoop

@@ -2,7 +2,7 @@
 //! Newton (the shared driver of [`iga::newton`]) for static and generalized-α steps,
 //! displacement control, the consistent initial acceleration.
 
-use iga::newton::{self, LineSearch, NewtonError, NonlinearSystem};
+use iga::newton::{self, LineSearch, LoadedSystem, NewtonError, NonlinearSystem};
 use iga::stale::StaleParams;
 
 use super::*;
@@ -401,6 +401,133 @@ impl Shell {
                 residuals: info.residuals,
                 seconds,
             }),
+            Err(NewtonError::NoConvergence {
+                iterations,
+                residuals,
+                detail,
+            }) => Err(ShellError::Newton {
+                iterations,
+                residuals,
+                detail,
+            }),
+            Err(NewtonError::System(e)) => Err(e),
+        }
+    }
+}
+
+/// The shell under loads whose follower pressures are scaled by the load factor λ (static),
+/// for arc-length continuation.
+struct PressureScaled<'s> {
+    shell: &'s mut Shell,
+    base: Loads,
+    lambda: f64,
+    /// The residual of the last evaluation and its load factor.
+    last: Option<(f64, Vec<f64>)>,
+}
+
+impl PressureScaled<'_> {
+    fn loads(&self, lambda: f64) -> Loads {
+        Loads {
+            pressure: self.base.pressure.iter().map(|p| p * lambda).collect(),
+            ..self.base.clone()
+        }
+    }
+
+    fn system<'a>(&'a mut self, loads: &'a Loads) -> ShellSystem<'a, 'a> {
+        ShellSystem {
+            shell: &mut *self.shell,
+            loads,
+            time: Time::Static,
+            seconds: (0.0, 0.0),
+        }
+    }
+}
+
+impl NonlinearSystem for PressureScaled<'_> {
+    type Error = ShellError;
+
+    fn residual_len(&self) -> usize {
+        self.shell.num_dofs
+    }
+
+    fn residual(&mut self, u: &[f64], r: &mut [f64], tangent: bool) -> Result<f64, ShellError> {
+        let loads = self.loads(self.lambda);
+        let scale = self.system(&loads).residual(u, r, tangent)?;
+        self.last = Some((self.lambda, r.to_vec()));
+        Ok(scale)
+    }
+
+    fn correction(&mut self, r: &[f64], du: &mut [f64]) -> Result<(), ShellError> {
+        let loads = Loads::default();
+        self.system(&loads).correction(r, du)
+    }
+
+    fn recoverable(&self, e: &ShellError) -> bool {
+        matches!(
+            e,
+            ShellError::Element { .. } | ShellError::Degenerate { .. }
+        )
+    }
+
+    fn norm(&self, r: &[f64]) -> f64 {
+        self.shell.free_norm(r)
+    }
+}
+
+impl LoadedSystem for PressureScaled<'_> {
+    fn set_load(&mut self, lambda: f64) {
+        self.lambda = lambda;
+    }
+
+    /// ∂r/∂λ = r(λ + 1) − r(λ): the residual is affine in the pressures (r(λ) is the last
+    /// evaluation's, at the same point, as [`iga::newton::arc_length`] asks).
+    fn load_derivative(&mut self, u: &[f64], q: &mut [f64]) -> Result<(), ShellError> {
+        let r0 = match self.last.take() {
+            Some((l, r)) if l == self.lambda => r,
+            _ => {
+                let mut r = vec![0.0; q.len()];
+                let loads = self.loads(self.lambda);
+                self.system(&loads).residual(u, &mut r, false)?;
+                r
+            }
+        };
+        let loads = self.loads(self.lambda + 1.0);
+        self.system(&loads).residual(u, q, false)?;
+        for (qi, ri) in q.iter_mut().zip(&r0) {
+            *qi -= ri;
+        }
+        for &d in &self.shell.fixed {
+            q[d] = 0.0;
+        }
+        Ok(())
+    }
+}
+
+impl Shell {
+    /// Follows the static equilibrium path of `loads` with their follower pressures scaled
+    /// by the load factor λ, from the converged (`u`, `lambda`), by arc-length continuation
+    /// ([`iga::newton::arc_length`]): it passes limit points of the pressure, where a
+    /// pressure-controlled load path stalls, without prescribing a displacement.
+    /// `on_point(λ, u)` sees every converged point and says whether to go on.
+    ///
+    /// # Errors
+    /// A step that fails at the smallest arc length; degenerate elements.
+    pub fn solve_arc_length(
+        &mut self,
+        u: &mut [f64],
+        loads: &Loads,
+        lambda: &mut f64,
+        params: &newton::ArcLengthParams,
+        on_point: impl FnMut(f64, &[f64]) -> bool,
+    ) -> Result<Vec<newton::ArcPoint>, ShellError> {
+        let mut sys = PressureScaled {
+            shell: self,
+            base: loads.clone(),
+            lambda: *lambda,
+            last: None,
+        };
+        match newton::arc_length(&mut sys, u, lambda, params, on_point) {
+            Ok(p) => Ok(p),
             Err(NewtonError::NoConvergence {
                 iterations,
                 residuals,
