@@ -1,0 +1,11 @@
+//! The cross-process tests, one test binary (each binary links the whole workspace: one link
+//! instead of eight): real solvers and stubs in separate processes under the coupler.
+
+mod artery;
+mod design;
+mod faults;
+mod fluid;
+mod in_process;
+mod shell;
+mod stubs_and_schemes;
+mod verification;
