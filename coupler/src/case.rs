@@ -354,6 +354,10 @@ pub struct Output {
     /// Record every this many steps.
     #[serde(default = "one_u64")]
     pub every: u64,
+    /// Write the coupler's state (`coupler.ckpt`: step, time, every interface field, the
+    /// penalty dissipation) every this many steps, replacing the previous one; 0: never.
+    #[serde(default)]
+    pub checkpoint_every: u64,
 }
 
 fn yes() -> bool {
@@ -368,6 +372,7 @@ impl Default for Output {
         Self {
             history: true,
             every: 1,
+            checkpoint_every: 0,
         }
     }
 }

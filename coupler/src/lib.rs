@@ -50,6 +50,7 @@ pub mod accel;
 pub mod bench;
 pub mod case;
 pub mod check;
+pub mod checkpoint;
 mod convergence;
 pub mod error;
 mod fields;

@@ -24,6 +24,7 @@
 //! | `convergence` | convergence measures per field |
 //! | [`crate::accel`] | constant, Aitken, IQN-ILS |
 //! | `multiplier` | the semi-implicit multiplier update |
+//! | `checkpoint` | the coupler's state at a step boundary (`output.checkpoint_every`) |
 //! | [`crate::signals`], `progress` | stop signals; the progress display |
 
 use std::path::{Path, PathBuf};
@@ -299,6 +300,17 @@ fn drive(
         {
             let values: Vec<&[f64]> = e.fields.iter().map(|f| f.consumed.as_slice()).collect();
             h.record(n, info.t_end(), rec.iterations, &values)?;
+        }
+        let every = case.output.checkpoint_every;
+        if every > 0 && ((n + 1) % every == 0 || n + 1 == steps) {
+            crate::checkpoint::Checkpoint::take(
+                &case.case.name,
+                n,
+                info.t_end(),
+                e.dissipation,
+                &e.fields,
+            )
+            .write(&opts.out_dir.join(crate::checkpoint::FILE))?;
         }
         e.summary.steps = n + 1;
         e.summary.simulated_time = info.t_end();

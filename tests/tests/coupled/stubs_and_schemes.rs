@@ -59,6 +59,8 @@ reads = ["pressure"]
 writes = ["area"]
 [coupling]
 max_iterations = 1
+[output]
+checkpoint_every = 20
 "#,
     )
     .unwrap();
@@ -78,6 +80,12 @@ max_iterations = 1
         }
     }
     assert!(worst < 1e-14, "worst relative error {worst}");
+    // The coupler's checkpoint after the last step holds what the history recorded last.
+    let c = coupler::checkpoint::Checkpoint::read(&out.join(coupler::checkpoint::FILE)).unwrap();
+    assert_eq!((c.step, c.case.as_str()), (49, "prescribed-tube-law"));
+    assert!((c.t - 0.5).abs() < 1e-15, "{}", c.t);
+    let a = c.fields.iter().find(|f| f.name == "area").unwrap();
+    assert_eq!(a.consumed, area[49 * len..]);
     // The stub reports the norm of what it read: the area it was sent back.
     let s = summary(&out);
     let norm = s["series"]["load.area.norm"].as_array().unwrap();
