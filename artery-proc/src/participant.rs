@@ -15,6 +15,9 @@
 //! output_every = 10                    # steps between XDMF outputs (0: none)
 //! # prestress = "prestress.h5"         # S₀ from `valsalva prestress CASE --pressure 100 --out …`
 //! # attachment = [[x, y, z], …]        # leaflet attachment points inside the wall, cm
+//! # [[participant.params.probe]]       # a named point of the wall, recorded every step:
+//! # name = "mid"                        # <name>_displacement_x|y|z and <name>_radial
+//! # x = [0.0, 0.5, 2.5]                 # (the displacement along (x, y)/|(x, y)|), cm
 //! [participant.params.mesh]            # a ring tube …
 //! inner_radius = 1.0
 //! outer_radius = 1.25
@@ -88,6 +91,19 @@ pub struct Params {
     /// Leaflet attachment points inside the wall (reference coordinates, cm).
     #[serde(default)]
     pub attachment: Vec<[f64; 3]>,
+    /// Named points of the wall whose displacement is recorded every accepted step.
+    #[serde(default)]
+    pub probe: Vec<ProbeSpec>,
+}
+
+/// A named point of the wall (reference coordinates).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// The name (quantities `<name>_displacement_x|y|z`, `<name>_radial`).
+    pub name: String,
+    /// Reference position, cm.
+    pub x: [f64; 3],
 }
 
 fn one() -> f64 {
@@ -296,6 +312,8 @@ pub struct ArteryParticipant {
     writer: Option<(Tessellation, XdmfWriter)>,
     last_info: usize,
     attachment: Option<Attachment>,
+    /// The probes, located once.
+    probes: Option<Attachment>,
 }
 
 impl ArteryParticipant {
@@ -316,6 +334,7 @@ impl ArteryParticipant {
             writer: None,
             last_info: 0,
             attachment: None,
+            probes: None,
         })
     }
 
@@ -476,6 +495,10 @@ impl ArteryParticipant {
         if !self.params.attachment.is_empty() {
             self.attachment = Some(wall.attach(&self.params.attachment)?);
         }
+        if !self.params.probe.is_empty() {
+            let x: Vec<[f64; 3]> = self.params.probe.iter().map(|p| p.x).collect();
+            self.probes = Some(wall.locate_points(&x, "probe")?);
+        }
         let na = 3 * self.params.attachment.len();
         let n = wall.num_dofs();
         self.state = State::zeros(n);
@@ -621,7 +644,7 @@ impl Subsolver for ArteryParticipant {
             .chunks(3)
             .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
             .fold(0.0, f64::max);
-        Ok(vec![
+        let mut q = vec![
             Quantity {
                 name: "artery_max_displacement".into(),
                 value: max,
@@ -630,7 +653,30 @@ impl Subsolver for ArteryParticipant {
                 name: "artery_newton_iterations".into(),
                 value: self.last_info as f64,
             },
-        ])
+        ];
+        if let Some(probes) = &self.probes {
+            let mut d = vec![0.0; 3 * probes.len()];
+            probes.displacement(&self.state.u, &mut d);
+            for (p, u) in self.params.probe.iter().zip(d.chunks(3)) {
+                for (c, axis) in ["x", "y", "z"].iter().enumerate() {
+                    q.push(Quantity {
+                        name: format!("{}_displacement_{axis}", p.name),
+                        value: u[c],
+                    });
+                }
+                let r = p.x[0].hypot(p.x[1]);
+                let radial = if r > 0.0 {
+                    (u[0] * p.x[0] + u[1] * p.x[1]) / r
+                } else {
+                    0.0
+                };
+                q.push(Quantity {
+                    name: format!("{}_radial", p.name),
+                    value: radial,
+                });
+            }
+        }
+        Ok(q)
     }
 
     fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {

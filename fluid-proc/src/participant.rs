@@ -71,6 +71,10 @@
 //! velocity both moves it (the same linear problem) and is the fluid's no-slip datum
 //! (u_{n+αf} = v on the wall), and `lumen_force` returns the consistent nodal force of the
 //! fluid on those nodes at n + αf ([`FluidSolver::boundary_nodal_forces`]; zero at t = 0).
+//! Per accepted step it reports `wall_flow_rate` (outward through the wall, = −dV/dt) and
+//! `net_outward_flow` (through the wall and every traction face, at n + αf, cm³/s: the
+//! continuity equation's constant test function holds ∫ ∇·u dΩ at zero, so this vanishes up
+//! to the solver's tolerance and the face quadrature of the rational geometry).
 //! Probes and planes are located once, in the reference mesh: on a moving mesh they follow
 //! the mesh's points. Without `wall` the walls are rigid.
 
@@ -957,6 +961,31 @@ impl Subsolver for FluidParticipant {
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
         let s = self.solver.as_ref().expect("initialized");
+        // With a moving wall: the outward flow through it and through every face at n + αf,
+        // the level of the mesh and of the no-slip datum.
+        let mut balance = Vec::new();
+        if let Some(w) = &self.wall {
+            let af = step.alpha.alpha_f;
+            let un = &self.accepted.as_ref().expect("initialized").up;
+            let up: Vec<f64> = un
+                .iter()
+                .zip(s.state())
+                .map(|(a, b)| a + af * (b - a))
+                .collect();
+            let q_wall = s.flow_rate_of(&w.face, &up)?;
+            let mut q_net = q_wall;
+            for face in &self.traction_faces {
+                q_net += s.flow_rate_of(face, &up)?;
+            }
+            balance.push(Quantity {
+                name: "wall_flow_rate".into(),
+                value: q_wall,
+            });
+            balance.push(Quantity {
+                name: "net_outward_flow".into(),
+                value: q_net,
+            });
+        }
         self.accepted = Some(s.save());
         let mut q = vec![
             Quantity {
@@ -968,6 +997,7 @@ impl Subsolver for FluidParticipant {
                 value: self.last_substeps as f64,
             },
         ];
+        q.append(&mut balance);
         for face in &self.traction_faces {
             q.push(Quantity {
                 name: format!("{face}_flow_rate"),

@@ -80,8 +80,20 @@ impl Wall {
     /// Locates reference points in the wall (once, in the reference configuration).
     ///
     /// # Errors
-    /// [`ArteryError::Parameter`] naming the first point outside the wall.
+    /// [`ArteryError::Parameter`] naming the first point outside the wall (`attachment[k]`).
     pub fn attach(&self, points: &[[f64; 3]]) -> Result<Attachment, ArteryError> {
+        self.locate_points(points, "attachment")
+    }
+
+    /// [`Wall::attach`] for points of the parameter `field` (errors name `field[k]`).
+    ///
+    /// # Errors
+    /// [`ArteryError::Parameter`] naming the first point outside the wall.
+    pub fn locate_points(
+        &self,
+        points: &[[f64; 3]],
+        field: &str,
+    ) -> Result<Attachment, ArteryError> {
         let loc = iga::locate::Locator::new(&self.mesh, iga::locate::LocateParams::default());
         let mut rows = Vec::with_capacity(points.len());
         for (k, x) in points.iter().enumerate() {
@@ -92,7 +104,7 @@ impl Wall {
                 }
                 iga::locate::Location::Outside => {
                     return Err(ArteryError::param(
-                        &format!("attachment[{k}]"),
+                        &format!("{field}[{k}]"),
                         format!("the point {x:?} lies outside the wall"),
                     ));
                 }
