@@ -215,6 +215,11 @@ pub struct Coupling {
     /// A relative residual above this ends the run as diverged.
     #[serde(default = "default_divergence")]
     pub divergence_limit: f64,
+    /// The first iterate of a window for the accelerated fields: 0 keeps the previous
+    /// window's value, 1 extrapolates linearly from the last two (x⁰ = 2xⁿ − xⁿ⁻¹; preCICE's
+    /// extrapolation order).
+    #[serde(default)]
+    pub extrapolation: u32,
 }
 
 fn default_max_it() -> u32 {
@@ -838,6 +843,12 @@ impl Case {
             if !(0.0..1.0).contains(&a.filter) {
                 return Err(self.err(at("filter"), format!("{}: must be in [0, 1)", a.filter)));
             }
+        }
+        if c.extrapolation > 1 {
+            return Err(self.err(
+                "coupling.extrapolation",
+                format!("{}: must be 0 (none) or 1 (linear)", c.extrapolation),
+            ));
         }
         if self.output.every == 0 {
             return Err(self.err("output.every", "must be at least 1"));

@@ -178,6 +178,7 @@ mod tests {
             consumed: Vec::new(),
             version: 0,
             group: None,
+            window_start: Vec::new(),
         };
         f.allocate(values.len());
         f.value.copy_from_slice(values);

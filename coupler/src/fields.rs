@@ -37,6 +37,8 @@ pub(crate) struct Field {
     pub version: u64,
     /// Its acceleration group, if any.
     pub group: Option<usize>,
+    /// x at the start of the previous window (the extrapolation's xⁿ⁻¹).
+    pub window_start: Vec<f64>,
 }
 
 impl Field {
@@ -48,8 +50,24 @@ impl Field {
             &mut self.raw,
             &mut self.prev_raw,
             &mut self.consumed,
+            &mut self.window_start,
         ] {
             *v = vec![0.0; len];
+        }
+    }
+
+    /// Starts a window: keeps x (= xⁿ, the last window's result) and, with `extrapolate`,
+    /// sends x⁰ = 2xⁿ − xⁿ⁻¹ instead (`first`: no xⁿ⁻¹ yet, nothing extrapolated).
+    pub fn start_window(&mut self, extrapolate: bool, first: bool) {
+        if extrapolate && !first {
+            for (x, old) in self.value.iter_mut().zip(&mut self.window_start) {
+                let now = *x;
+                *x = 2.0 * now - *old;
+                *old = now;
+            }
+            self.version += 1;
+        } else {
+            self.window_start.copy_from_slice(&self.value);
         }
     }
 
@@ -94,6 +112,7 @@ pub(crate) fn fields_of(case: &Case) -> Vec<Field> {
             consumed: Vec::new(),
             version: 0,
             group: None,
+            window_start: Vec::new(),
         })
         .collect();
     for (g, a) in case.coupling.acceleration.iter().enumerate() {

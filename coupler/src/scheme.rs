@@ -4,6 +4,8 @@
 //! once with the data of iteration k) — until every convergence measure holds (at least
 //! `min_iterations`, at most `max_iterations`), each acceleration group updating the values it
 //! sends back between iterations. Then the multiplier update and the acceptance of the step.
+//! The accelerated fields start a window from the last one's values, or with
+//! `coupling.extrapolation = 1` from their linear extrapolation 2xⁿ − xⁿ⁻¹.
 //!
 //! A window that reaches `max_iterations` without converging ends the run with an error that
 //! names the step and each failing field's history, unless the case says
@@ -34,6 +36,10 @@ impl Engine<'_> {
                 Up::Predicted => {}
                 u => return Err(self.peers.unexpected(i, &u, "Predicted")),
             }
+        }
+        let extrapolate = self.case.coupling.extrapolation == 1;
+        for f in self.fields.iter_mut().filter(|f| f.group.is_some()) {
+            f.start_window(extrapolate, info.step == 0);
         }
         let rec = self.iterate(info)?;
         if !rec.converged {
