@@ -77,3 +77,12 @@ fn shell_checks_run_through_the_shell_program() {
         );
     }
 }
+
+/// Fluid–artery FSI with the real solvers in two processes: the pressure wave in the elastic
+/// tube (coarse mesh): the quasi-static inflation through the fluid equals the wall's own
+/// under the same pressure, the lumen's mass balance holds at every step, and the wave and
+/// the coupling iterations are reported.
+#[test]
+fn elastic_tube_3d_couples_the_fluid_and_the_artery() {
+    assert_check("elastic-tube-3d");
+}
