@@ -18,6 +18,7 @@
 //! # [[participant.params.probe]]       # a named point of the wall, recorded every step:
 //! # name = "mid"                        # <name>_displacement_x|y|z and <name>_radial
 //! # x = [0.0, 0.5, 2.5]                 # (the displacement along (x, y)/|(x, y)|), cm
+//! # rigid = false                      # true: held at the reference, no solve (a rigid wall)
 //! [participant.params.mesh]            # a ring tube …
 //! inner_radius = 1.0
 //! outer_radius = 1.25
@@ -27,7 +28,7 @@
 //! # volume = "wall"
 //! # refine = { degree = 2, parts = [1, 2, 2] }
 //! [[participant.params.constraint]]
-//! kind = "sliding"                     # clamped | sliding | symmetry | displacement
+//! kind = "sliding"                     # clamped | sliding | pinned | symmetry | displacement
 //! face = "inlet"
 //! ```
 //! Inputs: `pressure` (one value, a uniform follower pressure on the lumen face, dyn/cm²),
@@ -94,6 +95,10 @@ pub struct Params {
     /// Named points of the wall whose displacement is recorded every accepted step.
     #[serde(default)]
     pub probe: Vec<ProbeSpec>,
+    /// Hold the wall in its reference configuration: no solve, zero displacement and
+    /// velocity written (the rigid-wall flow of `valsalva prestress --from-fluid`).
+    #[serde(default)]
+    pub rigid: bool,
 }
 
 /// A named point of the wall (reference coordinates).
@@ -215,7 +220,7 @@ impl MeshParams {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConstraintSpec {
-    /// clamped | sliding | symmetry | displacement.
+    /// clamped | sliding | pinned | symmetry | displacement.
     pub kind: String,
     /// Face (all but symmetry).
     pub face: Option<String>,
@@ -242,6 +247,7 @@ impl ConstraintSpec {
         Ok(match self.kind.as_str() {
             "clamped" => Constraint::Clamped(face()?),
             "sliding" => Constraint::Sliding(face()?),
+            "pinned" => Constraint::Pinned(face()?),
             "displacement" => Constraint::Displacement(
                 face()?,
                 self.value.ok_or_else(|| {
@@ -263,7 +269,9 @@ impl ConstraintSpec {
             other => {
                 return Err(ArteryError::param(
                     &format!("{field}.kind"),
-                    format!("`{other}`: expected clamped, sliding, symmetry or displacement"),
+                    format!(
+                        "`{other}`: expected clamped, sliding, pinned, symmetry or displacement"
+                    ),
                 ));
             }
         })
@@ -607,6 +615,12 @@ impl Subsolver for ArteryParticipant {
             att.add_forces(f, full);
         }
         loads.nodal = nodal;
+        if self.params.rigid {
+            self.last_info = 0;
+            self.next = self.state.clone();
+            let st = self.state.clone();
+            return self.write_outputs(&st, Some(&st), step.alpha.alpha_f, outputs);
+        }
         // Every coupling iteration restarts from the prediction: outputs depend on inputs only.
         let mut next = predict(&self.state, step.dt, step.alpha);
         let prev = self.state.clone();

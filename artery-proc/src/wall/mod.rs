@@ -78,6 +78,13 @@ pub enum Constraint {
     /// The paper's end condition: the face (planar, normal to a coordinate axis) keeps its
     /// plane; it slides in it and deforms freely within it.
     Sliding(String),
+    /// The in-plane rigid motions a sliding face leaves (two translations and the rotation
+    /// about its normal) removed by a statically determinate support: the face's control
+    /// point farthest from its centroid keeps both in-plane components, the one farthest from
+    /// that keeps the in-plane component most nearly normal to the line between them. With
+    /// sliding ends this makes the static problem of the prestress well posed; the supports'
+    /// reactions balance only the small net lateral load.
+    Pinned(String),
     /// Control points on the plane x_axis = at keep that component: a symmetry plane, also the
     /// way to remove rigid modes a problem's symmetry allows.
     Symmetry {
@@ -224,6 +231,39 @@ impl Wall {
                     for g in self.face_nodes(face)? {
                         fixed.insert(3 * g + axis, 0.0);
                     }
+                }
+                Constraint::Pinned(face) => {
+                    let axis = self.face_axis(face)?;
+                    let nodes = self.face_nodes(face)?;
+                    let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
+                    let inplane =
+                        |g: usize, c: [f64; 2]| (pts[g][a1] - c[0]).hypot(pts[g][a2] - c[1]);
+                    let k = nodes.len().max(1) as f64;
+                    let centroid = [
+                        nodes.iter().map(|&g| pts[g][a1]).sum::<f64>() / k,
+                        nodes.iter().map(|&g| pts[g][a2]).sum::<f64>() / k,
+                    ];
+                    let farthest = |c: [f64; 2]| {
+                        nodes
+                            .iter()
+                            .copied()
+                            .max_by(|&x, &y| inplane(x, c).total_cmp(&inplane(y, c)))
+                    };
+                    let (Some(a), Some(b)) = (
+                        farthest(centroid),
+                        farthest(centroid).and_then(|a| farthest([pts[a][a1], pts[a][a2]])),
+                    ) else {
+                        return Err(ArteryError::param(
+                            "pinned",
+                            format!("face `{face}` has no control points"),
+                        ));
+                    };
+                    let d = [pts[b][a1] - pts[a][a1], pts[b][a2] - pts[a][a2]];
+                    fixed.insert(3 * a + a1, 0.0);
+                    fixed.insert(3 * a + a2, 0.0);
+                    // The rotation about the normal moves b along (−d₂, d₁).
+                    let c = if d[1].abs() >= d[0].abs() { a1 } else { a2 };
+                    fixed.insert(3 * b + c, 0.0);
                 }
                 Constraint::Symmetry { axis, at } => {
                     if *axis > 2 {

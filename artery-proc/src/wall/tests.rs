@@ -224,3 +224,69 @@ fn an_inverted_element_is_named() {
         .to_string();
     assert!(err.contains("inverted element: patch"), "{err}");
 }
+
+fn ring() -> Multipatch {
+    iga::multipatch::ring_tube_mesh(1.0, 1.3, 0.6, 2, 2, 1)
+}
+
+/// A tube with sliding ends under a uniform pressure: pinning one end (the in-plane rigid
+/// modes removed at two control points) or the other gives the same solution up to a rigid
+/// motion (every distance between deformed control points agrees), and a net lateral
+/// load, which leaves sliding ends singular, is carried by the pins alone.
+#[test]
+fn a_pinned_end_removes_only_the_rigid_modes() {
+    let mat = NeoHookean::from_young_poisson(1e6, 0.45).unwrap();
+    let sliding = || {
+        vec![
+            Constraint::Sliding("inlet".into()),
+            Constraint::Sliding("outlet".into()),
+        ]
+    };
+    let mut sym = sliding();
+    sym.push(Constraint::Pinned("outlet".into()));
+    let mut pin = sliding();
+    pin.push(Constraint::Pinned("inlet".into()));
+    let loads = Loads {
+        pressure: vec![("inner".into(), 1e4)],
+        ..Loads::default()
+    };
+    let solve = |c: &[Constraint], loads: &Loads| {
+        let mut wall = Wall::new(ring(), mat, 1.0, 0.0, c).unwrap();
+        let mut u = vec![0.0; wall.num_dofs()];
+        wall.solve_static(&mut u, loads, &NewtonParams::default())
+            .unwrap();
+        let (pts, _) = wall.mesh().global_points();
+        let x: Vec<[f64; 3]> = pts
+            .iter()
+            .zip(u.chunks(3))
+            .map(|(p, d)| [p[0] + d[0], p[1] + d[1], p[2] + d[2]])
+            .collect();
+        (x, u)
+    };
+    let (xs, us) = solve(&sym, &loads);
+    let (xp, _) = solve(&pin, &loads);
+    let dist = |x: &[[f64; 3]], i: usize, j: usize| {
+        ((x[i][0] - x[j][0]).powi(2) + (x[i][1] - x[j][1]).powi(2) + (x[i][2] - x[j][2]).powi(2))
+            .sqrt()
+    };
+    let umax = us.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+    assert!(umax > 1e-3, "the tube must inflate: {umax}");
+    let n = xs.len();
+    let mut worst: f64 = 0.0;
+    for i in (0..n).step_by(7) {
+        for j in (0..n).step_by(11) {
+            worst = worst.max((dist(&xs, i, j) - dist(&xp, i, j)).abs());
+        }
+    }
+    assert!(worst < 1e-9 * umax.max(1.0), "distances differ by {worst}");
+    // A lateral nodal load on the outlet face: the pinned tube carries it.
+    let mut lateral = loads.clone();
+    let wall = Wall::new(ring(), mat, 1.0, 0.0, &pin).unwrap();
+    let mut f = vec![0.0; wall.num_dofs()];
+    for g in wall.face_nodes("outlet").unwrap() {
+        f[3 * g] = 1.0;
+    }
+    lateral.nodal = Some(f);
+    let (xl, _) = solve(&pin, &lateral);
+    assert!(xl.iter().all(|p| p.iter().all(|v| v.is_finite())));
+}
