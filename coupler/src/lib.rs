@@ -58,6 +58,7 @@ mod handshake;
 mod multiplier;
 pub mod output;
 mod peers;
+pub mod prestress;
 mod progress;
 pub mod run;
 mod scheme;

@@ -63,13 +63,19 @@ enum Cmd {
         /// Uniform lumen pressure, mmHg.
         #[arg(
             long,
-            conflicts_with = "traction",
-            required_unless_present = "traction"
+            conflicts_with_all = ["traction", "from_fluid"],
+            required_unless_present_any = ["traction", "from_fluid"]
         )]
         pressure: Option<f64>,
         /// Fluid traction of a rigid-wall run: HDF5 with `/lumen_force` (lumen nodes × 3, dyn).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "from_fluid")]
         traction: Option<PathBuf>,
+        /// Take the traction from a rigid-wall flow run of the case itself: the artery held at
+        /// its reference, the fluid under the case's loads for the case's steps, its
+        /// `lumen_force` at the last step written as `<OUT stem>-lumen_force.h5` (the run in
+        /// `<OUT stem>-rigid-flow/`), then S₀ for it.
+        #[arg(long)]
+        from_fluid: bool,
         /// The S₀ file to write.
         #[arg(long)]
         out: PathBuf,
@@ -243,13 +249,14 @@ fn main() -> ExitCode {
             case,
             pressure,
             traction,
+            from_fluid,
             out,
             participant,
             tolerance,
             max_iterations,
             bin_dir,
         } => {
-            let launcher = ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
+            let mut launcher = ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
             let scratch = coupler::check::scratch_dir("tool");
             let _cleanup = RemoveOnDrop(scratch.clone());
             let r = Case::load(&case)
@@ -266,7 +273,11 @@ fn main() -> ExitCode {
                         (None, Some(t)) => {
                             args.extend(["--traction".into(), t.display().to_string()])
                         }
-                        (None, None) => unreachable!("clap requires one"),
+                        (None, None) => {
+                            debug_assert!(from_fluid, "clap requires one load");
+                            let t = rigid_flow(&c, i, &out, &mut launcher)?;
+                            args.extend(["--traction".into(), t.display().to_string()])
+                        }
                     }
                     args.extend([
                         "--out".into(),
@@ -298,6 +309,42 @@ fn main() -> ExitCode {
         Cmd::Bench { what, json, rounds } => coupler::bench::main(&what, json, rounds),
         Cmd::BenchPeer { args } => coupler::bench::peer(&args),
     }
+}
+
+/// `valsalva prestress --from-fluid`: the rigid-wall flow run of the case and its traction
+/// file, named after `out`.
+fn rigid_flow(
+    case: &Case,
+    artery: usize,
+    out: &std::path::Path,
+    launcher: &mut ProcessLauncher,
+) -> Result<PathBuf, coupler::CouplerError> {
+    let stem = out.with_extension("");
+    let stem = stem.display();
+    let run_dir = PathBuf::from(format!("{stem}-rigid-flow"));
+    let traction = PathBuf::from(format!("{stem}-lumen_force.h5"));
+    eprintln!(
+        "valsalva prestress: the rigid-wall flow ({} steps of {} s) into {}",
+        case.time.n_steps(),
+        case.time.dt,
+        run_dir.display()
+    );
+    let flow = coupler::prestress::rigid_wall_traction(
+        case,
+        artery,
+        &run_dir,
+        &traction,
+        launcher,
+        std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    )?;
+    let [fx, fy, fz] = flow.resultant;
+    eprintln!(
+        "valsalva prestress: lumen traction of step {} ({} nodes, resultant ({fx:.4e}, {fy:.4e}, {fz:.4e}) dyn) in {}",
+        flow.summary.steps,
+        flow.nodes,
+        traction.display()
+    );
+    Ok(traction)
 }
 
 /// `valsalva design`: builds, checks and writes a design; prints its metrics.

@@ -86,3 +86,11 @@ fn shell_checks_run_through_the_shell_program() {
 fn elastic_tube_3d_couples_the_fluid_and_the_artery() {
     assert_check("elastic-tube-3d");
 }
+
+/// The prestress from the fluid (`valsalva prestress --from-fluid`): S₀ for the lumen traction
+/// of a rigid-wall flow through the elastic tube holds the coupled wall under the same flow
+/// within 1e-2 (reached: 7.6e-5) of the unprestressed wall's displacement.
+#[test]
+fn a_prestress_from_the_rigid_wall_flow_holds_the_coupled_wall() {
+    assert_check("fsi-prestress");
+}
