@@ -297,3 +297,103 @@ fn a_failing_participant_is_named_with_its_message() {
         "{err}"
     );
 }
+
+/// The prestressed-tube case (the real fluid and artery) with `steps` steps and `edit` applied.
+fn fsi_case(dir: &Path, steps: u64, edit: &dyn Fn(String) -> String) -> PathBuf {
+    let text = std::fs::read_to_string(verify_cases().join("prestressed-tube.toml")).unwrap();
+    let text = edit(text.replace("steps = 30", &format!("steps = {steps}")));
+    let p = dir.join("case.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// With the real solvers on both sides: SIGKILL to the fluid or to the artery in the middle of
+/// a coupling window ends the run within 2 s, naming the process and its stage, with nothing
+/// left running or in shared memory and every step so far readable.
+#[test]
+fn kill_9_of_a_real_solver_ends_the_fsi_run_within_2_s() {
+    for (victim, name) in [(0usize, "fluid"), (1, "artery")] {
+        let dir = scratch(&format!("kill-fsi-{name}"));
+        let out = dir.join("out");
+        let case = fsi_case(&dir, 1000, &|t| t);
+        let mut v = start(&case, &out, &[]);
+        let kids = children_running(&v, &out);
+        // Past its first steps (summary.json is rewritten about every 2 s): the kill lands in
+        // the middle of a later window.
+        let stepped = || {
+            std::fs::read_to_string(out.join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|s| s["steps"].as_u64())
+                .is_some_and(|n| n >= 2)
+        };
+        assert!(
+            wait_until(Duration::from_secs(60), stepped),
+            "the FSI run never got past two steps"
+        );
+        let mut sorted = kids.clone();
+        sorted.sort();
+        // SAFETY: kill(2) of a child process of the run.
+        unsafe { libc::kill(sorted[victim] as i32, libc::SIGKILL) };
+        let (st, took) = wait_exit(&mut v, Duration::from_secs(10)).expect("valsalva did not exit");
+        let err = stderr_of(&mut v);
+        eprintln!("kill {name}: exit {st:?} after {took:?}: {err}");
+        assert!(!st.success());
+        assert!(took < Duration::from_secs(2), "took {took:?}");
+        assert!(err.contains(&format!("participant `{name}`")), "{err}");
+        assert!(err.contains("killed by signal 9 (SIGKILL)"), "{err}");
+        assert!(err.contains("during step "), "{err}");
+        assert_clean_and_readable(&out, &kids);
+    }
+}
+
+/// A window of the real FSI that does not converge in the allowed iterations stops the run,
+/// naming the step, the field and its residual history; `on_max_iterations = "continue"` runs
+/// on and reports the step in summary.json.
+#[test]
+fn an_unconverged_fsi_window_stops_the_run_with_its_history() {
+    let dir = scratch("fsi-unconverged");
+    let out = dir.join("out");
+    let few = |t: String| t.replace("max_iterations = 60", "max_iterations = 2");
+    let case = fsi_case(&dir, 2, &few);
+    let o = valsalva()
+        .arg("run")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("did not converge in 2 iterations at step 0")
+            && err.contains("lumen_displacement"),
+        "{err}"
+    );
+    assert!(
+        summary(&out)["status"]
+            .as_str()
+            .unwrap()
+            .starts_with("error")
+    );
+    let accept = |t: String| {
+        few(t).replace(
+            "max_iterations = 2",
+            "max_iterations = 2\non_max_iterations = \"continue\"",
+        )
+    };
+    let out = dir.join("accepted");
+    let case = fsi_case(&dir, 2, &accept);
+    let o = valsalva()
+        .arg("run")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["unconverged_steps"].as_u64(), Some(2), "{s}");
+}
