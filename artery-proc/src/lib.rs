@@ -66,6 +66,18 @@ pub enum ArteryError {
         /// Maximum displacement per iteration, cm.
         history: Vec<f64>,
     },
+    /// A solve of the prestress fixed point failed even along the load path.
+    #[error("prestress fixed-point iteration {iteration}: the load path stopped at factor {factor:.4} (max |y| of the iterations before: {}): {source}", fmt_history(.history))]
+    PrestressSolve {
+        /// The fixed-point iteration (from 1).
+        iteration: usize,
+        /// The load factor reached.
+        factor: f64,
+        /// Maximum displacement of the iterations before, cm.
+        history: Vec<f64>,
+        /// The failure of the last increment.
+        source: Box<ArteryError>,
+    },
     /// A failure of the spline core (geometry, factorization, GMRES).
     #[error(transparent)]
     Iga(#[from] iga::IgaError),

@@ -24,6 +24,7 @@ use std::path::Path;
 use crate::ArteryError;
 use crate::material::Sym;
 use crate::wall::{Loads, NewtonParams, Wall};
+use iga::newton::{LoadPath, LoadPathParams, NewtonInfo};
 
 /// Parameters of the fixed point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,10 +72,38 @@ pub fn compute_prestress(
     let mut info = PrestressInfo::default();
     let n = wall.num_dofs();
     let mut first = None;
-    for _ in 0..params.max_iterations {
+    // Each solve tries the whole load at once and, when Newton fails (an iterate that inverts
+    // an element, no convergence), follows the load path from y = 0 in halved increments.
+    let path = LoadPath {
+        params: LoadPathParams {
+            first: 1.0,
+            max: 1.0,
+            min: 1.0 / 64.0,
+            easy: 4,
+        },
+    };
+    for k in 0..params.max_iterations {
         let mut y = vec![0.0; n];
-        let newton = wall.solve_static(&mut y, loads, &params.newton)?;
-        info.newton_iterations.push(newton.residuals.len());
+        let mut newton = 0;
+        path.run(
+            &mut y,
+            |f, y| {
+                let r = wall.solve_static(y, &scaled(loads, f), &params.newton)?;
+                newton += r.residuals.len();
+                Ok::<_, ArteryError>(NewtonInfo {
+                    iterations: r.residuals.len().saturating_sub(1),
+                    ..NewtonInfo::default()
+                })
+            },
+            |_, _| {},
+        )
+        .map_err(|(e, factor)| ArteryError::PrestressSolve {
+            iteration: k + 1,
+            factor,
+            history: info.history.clone(),
+            source: Box::new(e),
+        })?;
+        info.newton_iterations.push(newton);
         let max = y
             .chunks(3)
             .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
@@ -100,6 +129,22 @@ pub fn compute_prestress(
         iterations: params.max_iterations,
         history: info.history,
     })
+}
+
+/// `loads` times `f`.
+fn scaled(loads: &Loads, f: f64) -> Loads {
+    Loads {
+        pressure: loads
+            .pressure
+            .iter()
+            .map(|(n, p)| (n.clone(), f * p))
+            .collect(),
+        nodal: loads
+            .nodal
+            .as_ref()
+            .map(|v| v.iter().map(|x| f * x).collect()),
+        body: loads.body.map(|b| f * b),
+    }
 }
 
 /// Writes S₀ to `path` (HDF5, dataset `/prestress`).
