@@ -14,7 +14,7 @@
 //! | `dal-masses` | the multiplier tends to the constraint force and the velocity mismatch shrinks as Δt is halved |
 //! | `elastic-tube-1d` | IQN-ILS needs at most 8.6 coupling iterations per window (preCICE 3.4.1); plain Dirichlet–Neumann diverges |
 //! | `elastic-tube-3d` | fluid–artery FSI with the real solvers: the pressure wave's peak at mid-length, its speed against Moens–Korteweg, coupling iterations, the lumen's mass balance |
-//! | `fsi-prestress` | S₀ from a rigid-wall flow (`valsalva prestress --from-fluid`): the prestressed tube under the same coupled flow moves by less than 1e-2 of the unprestressed one |
+//! | `fsi-prestress` | S₀ from a rigid-wall flow (`valsalva prestress --from-fluid`): the prestressed tube (full: and the M0 aortic root) under the same coupled flow moves by less than 1e-2 of the unprestressed one |
 //! | `artery-*` | the artery's standalone checks (`artery-proc verify`: Lamé, finite inflation, sliding ends, prestress, breathing mode) |
 //! | `fluid-*` | the fluid's standalone checks (`fluid-proc verify`: Poiseuille, Womersley, ALE, resistance outlet, RCR Windkessel, immersed disk, Schäfer–Turek 3D-1Z) |
 //! | `shell-*` | the shell's standalone checks (`shell-proc verify`: Scordelis–Lo, pinched cylinder, hemisphere, Sze cantilever, plate vibration, balloon, Fung tube, contact) |

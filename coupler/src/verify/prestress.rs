@@ -1,6 +1,8 @@
 //! The prestress from the fluid (paper §2.3.1): `valsalva prestress CASE --from-fluid` on a
-//! steady flow through the elastic tube (`cases/verify/prestressed-tube.toml`), then the
-//! coupled fluid–artery run of the same case with and without S₀.
+//! steady flow through the elastic tube (`cases/verify/prestressed-tube.toml`) and, in the full
+//! check, through the M0 aortic root under the peak systolic load
+//! (`cases/fsi/aortic-root-m0.toml`), then the coupled fluid–artery run of the same case with
+//! and without S₀.
 //!
 //! The imaged configuration is the loaded one: with S₀ in balance with the lumen traction of
 //! the rigid-wall flow (eq. 6), the coupled run under the same loads must settle where it
@@ -25,18 +27,37 @@ fn last_max(sum: &Summary) -> Result<f64, String> {
         .ok_or_else(|| "no steps".to_string())
 }
 
-/// `fsi-prestress`.
+/// `fsi-prestress`: the tube (quick: 20 steps); the full check adds the M0 aortic root
+/// (`cases/fsi/aortic-root-m0.toml`, about 45 min).
 pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
-    let mut base: Case = s.load(CASE)?;
+    let mut tube: Case = s.load(CASE)?;
     if quick {
         // 20 steps (0.1 s): three of the flow's time constants.
-        base.time.steps = Some(20);
+        tube.time.steps = Some(20);
     }
+    // Reached: 1.3e-5 (30 steps), 7.6e-5 (20 steps, quick).
+    let mut rows = pair(&tube, CASE, 1e-4, if quick { 2e-4 } else { 4e-5 }, s)?;
+    if !quick {
+        let path = s.cases.join("../fsi/aortic-root-m0.toml");
+        let root = Case::load(&path).map_err(|e| e.to_string())?;
+        // Reached: 2.5e-3 after 20 steps (the flow still settling), S₀ to 1e-3.
+        rows.extend(pair(&root, "aortic-root-m0", 1e-3, 7.5e-3, s)?);
+    }
+    Ok(rows)
+}
+
+/// The rigid-wall flow, S₀ to `tolerance`, and the coupled runs with and without it: the rows.
+fn pair(base: &Case, tag: &str, tolerance: f64, guard: f64, s: &Setup) -> Result<Vec<Row>, String> {
+    let mut base = base.clone();
     let artery = find_participant(&base, "artery", None).map_err(|e| e.to_string())?;
     let mut launcher = ProcessLauncher::new(s.bin_dir.clone(), protocol::ipc::default_root());
     launcher.participant_timeout = 600.0;
-    let dir = s.out.join(format!("{CASE}-prestress"));
+    let dir = s.out.join(format!("{tag}-prestress"));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    if base.design.is_some() {
+        base.build_design(&dir.join("design"))
+            .map_err(|e| e.to_string())?;
+    }
     let traction = dir.join("lumen_force.h5");
     let flow = rigid_wall_traction(
         &base,
@@ -55,9 +76,9 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         "--out",
         &s0.display().to_string(),
         "--tolerance",
-        "1e-4",
+        &tolerance.to_string(),
         "--max-iterations",
-        "40",
+        "60",
     ]
     .iter()
     .map(|a| (*a).to_string())
@@ -66,18 +87,18 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     if !status.success() {
         return Err(format!("artery-proc prestress failed ({status})"));
     }
-    let plain = ok(s.run(&base, &format!("{CASE}-unprestressed")))?;
+    let plain = ok(s.run(&base, &format!("{tag}-unprestressed")))?;
     let mut pre = base.clone();
     pre.participant[artery].params.insert(
         "prestress".into(),
         toml::Value::String(s0.display().to_string()),
     );
-    let prestressed = ok(s.run(&pre, &format!("{CASE}-prestressed")))?;
+    let prestressed = ok(s.run(&pre, &format!("{tag}-prestressed")))?;
     let (d0, d1) = (last_max(&plain)?, last_max(&prestressed)?);
     let steps = plain.steps;
     Ok(vec![
         Row::new(
-            CASE,
+            tag,
             format!(
                 "after {steps} steps: largest wall displacement with S₀ from the rigid-wall \
                  flow / without (both coupled under the same flow)"
@@ -86,22 +107,21 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             0.0,
             1e-2,
         )
-        // Reached: 1.3e-5 (30 steps), 7e-5 (20 steps, quick).
-        .guard(if quick { 2e-4 } else { 4e-5 }),
+        .guard(guard),
         Row::reported(
-            CASE,
+            tag,
             format!("unprestressed wall: largest displacement after {steps} steps, cm"),
             d0,
             0.0,
         ),
         Row::reported(
-            CASE,
+            tag,
             format!("prestressed wall: largest displacement after {steps} steps, cm"),
             d1,
             0.0,
         ),
         Row::reported(
-            CASE,
+            tag,
             format!(
                 "rigid-wall flow: axial resultant of the lumen traction on {} nodes, dyn",
                 flow.nodes
@@ -110,8 +130,9 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             0.0,
         ),
         Row::reported(
-            CASE,
-            "prestressed run: IQN-ILS coupling iterations per window at 1e-6",
+            tag,
+            "prestressed run: IQN-ILS coupling iterations per window at 1e-6 (against the \
+             unprestressed run's)",
             prestressed.mean_iterations,
             plain.mean_iterations,
         ),
