@@ -177,8 +177,9 @@ impl Wall {
             return Err(FluidError::parameter(
                 "wall",
                 format!(
-                    "the solid sends {} lumen nodes, the fluid's wall has {} control points: the interface is not conforming",
+                    "the solid's lumen face sends {} nodes (lumen_reference), the fluid's face `{}` has {} control points: the interface is not conforming",
                     pos.len() / 3,
+                    self.face,
                     self.nodes.len()
                 ),
             ));
@@ -208,7 +209,8 @@ impl Wall {
                 return Err(FluidError::parameter(
                     "wall",
                     format!(
-                        "the solid's lumen node {j} at {p:?} matches no wall control point of the fluid within {tol:.1e} cm: the interface is not conforming"
+                        "the solid's lumen node {j} at {p:?} (lumen_reference) matches no control point of the fluid's face `{}` within {tol:.1e} cm: the interface is not conforming",
+                        self.face
                     ),
                 ));
             };

@@ -80,25 +80,42 @@ fn assert_clean_and_readable(out: &Path, kids: &[u32]) {
 fn kill_9_of_any_participant_ends_the_run_within_2_s() {
     for (victim, name) in [(0usize, "left"), (1, "right")] {
         let dir = scratch(&format!("kill-{name}"));
-        let out = dir.join("out");
         let case = chain_case(&dir, 10_000_000, "");
-        let mut v = start(&case, &out, &[]);
-        let kids = children_running(&v, &out);
-        // Children are started in case order: left, then right.
-        let mut sorted = kids.clone();
-        sorted.sort();
-        // SAFETY: kill(2) of a child process of the run.
-        unsafe { libc::kill(sorted[victim] as i32, libc::SIGKILL) };
-        let (st, took) = wait_exit(&mut v, Duration::from_secs(10)).expect("valsalva did not exit");
-        let err = stderr_of(&mut v);
-        eprintln!("kill {name}: exit {st:?} after {took:?}: {err}");
-        assert!(!st.success());
-        assert!(took < Duration::from_secs(2), "took {took:?}");
-        assert!(err.contains(&format!("participant `{name}`")), "{err}");
-        assert!(err.contains("killed by signal 9 (SIGKILL)"), "{err}");
-        assert!(err.contains("during step "), "{err}");
-        assert_clean_and_readable(&out, &kids);
+        kill_one(&case, &dir.join("out"), victim, name, 0);
     }
+}
+
+/// Runs `case` into `out`, waits until `steps` steps are done, SIGKILLs child `victim` (children
+/// start in case order) and asserts that the run ends within 2 s naming `name` and its stage,
+/// clean and readable.
+fn kill_one(case: &Path, out: &Path, victim: usize, name: &str, steps: u64) {
+    let mut v = start(case, out, &[]);
+    let kids = children_running(&v, out);
+    // summary.json is rewritten about every 2 s.
+    let stepped = || {
+        std::fs::read_to_string(out.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|s| s["steps"].as_u64())
+            .is_some_and(|n| n >= steps)
+    };
+    assert!(
+        steps == 0 || wait_until(Duration::from_secs(60), stepped),
+        "the run never got past {steps} steps"
+    );
+    let mut sorted = kids.clone();
+    sorted.sort();
+    // SAFETY: kill(2) of a child process of the run.
+    unsafe { libc::kill(sorted[victim] as i32, libc::SIGKILL) };
+    let (st, took) = wait_exit(&mut v, Duration::from_secs(10)).expect("valsalva did not exit");
+    let err = stderr_of(&mut v);
+    eprintln!("kill {name}: exit {st:?} after {took:?}: {err}");
+    assert!(!st.success());
+    assert!(took < Duration::from_secs(2), "took {took:?}");
+    assert!(err.contains(&format!("participant `{name}`")), "{err}");
+    assert!(err.contains("killed by signal 9 (SIGKILL)"), "{err}");
+    assert!(err.contains("during step "), "{err}");
+    assert_clean_and_readable(out, &kids);
 }
 
 #[test]
@@ -299,12 +316,9 @@ fn a_failing_participant_is_named_with_its_message() {
 }
 
 /// The prestressed-tube case (the real fluid and artery) with `steps` steps and `edit` applied.
-fn fsi_case(dir: &Path, steps: u64, edit: &dyn Fn(String) -> String) -> PathBuf {
+fn fsi_text(steps: u64, edit: &dyn Fn(String) -> String) -> String {
     let text = std::fs::read_to_string(verify_cases().join("prestressed-tube.toml")).unwrap();
-    let text = edit(text.replace("steps = 30", &format!("steps = {steps}")));
-    let p = dir.join("case.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    edit(text.replace("steps = 30", &format!("steps = {steps}")))
 }
 
 /// With the real solvers on both sides: SIGKILL to the fluid or to the artery in the middle of
@@ -314,36 +328,10 @@ fn fsi_case(dir: &Path, steps: u64, edit: &dyn Fn(String) -> String) -> PathBuf 
 fn kill_9_of_a_real_solver_ends_the_fsi_run_within_2_s() {
     for (victim, name) in [(0usize, "fluid"), (1, "artery")] {
         let dir = scratch(&format!("kill-fsi-{name}"));
-        let out = dir.join("out");
-        let case = fsi_case(&dir, 1000, &|t| t);
-        let mut v = start(&case, &out, &[]);
-        let kids = children_running(&v, &out);
-        // Past its first steps (summary.json is rewritten about every 2 s): the kill lands in
-        // the middle of a later window.
-        let stepped = || {
-            std::fs::read_to_string(out.join("summary.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .and_then(|s| s["steps"].as_u64())
-                .is_some_and(|n| n >= 2)
-        };
-        assert!(
-            wait_until(Duration::from_secs(60), stepped),
-            "the FSI run never got past two steps"
-        );
-        let mut sorted = kids.clone();
-        sorted.sort();
-        // SAFETY: kill(2) of a child process of the run.
-        unsafe { libc::kill(sorted[victim] as i32, libc::SIGKILL) };
-        let (st, took) = wait_exit(&mut v, Duration::from_secs(10)).expect("valsalva did not exit");
-        let err = stderr_of(&mut v);
-        eprintln!("kill {name}: exit {st:?} after {took:?}: {err}");
-        assert!(!st.success());
-        assert!(took < Duration::from_secs(2), "took {took:?}");
-        assert!(err.contains(&format!("participant `{name}`")), "{err}");
-        assert!(err.contains("killed by signal 9 (SIGKILL)"), "{err}");
-        assert!(err.contains("during step "), "{err}");
-        assert_clean_and_readable(&out, &kids);
+        let case = dir.join("case.toml");
+        std::fs::write(&case, fsi_text(1000, &|t| t)).unwrap();
+        // Past two steps: the kill lands in the middle of a later window.
+        kill_one(&case, &dir.join("out"), victim, name, 2);
     }
 }
 
@@ -353,17 +341,8 @@ fn kill_9_of_a_real_solver_ends_the_fsi_run_within_2_s() {
 #[test]
 fn an_unconverged_fsi_window_stops_the_run_with_its_history() {
     let dir = scratch("fsi-unconverged");
-    let out = dir.join("out");
     let few = |t: String| t.replace("max_iterations = 60", "max_iterations = 2");
-    let case = fsi_case(&dir, 2, &few);
-    let o = valsalva()
-        .arg("run")
-        .arg(&case)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let o = run_case(&dir, &fsi_text(2, &few), "run");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
     assert!(
@@ -372,7 +351,7 @@ fn an_unconverged_fsi_window_stops_the_run_with_its_history() {
         "{err}"
     );
     assert!(
-        summary(&out)["status"]
+        summary(&dir.join("out"))["status"]
             .as_str()
             .unwrap()
             .starts_with("error")
@@ -383,17 +362,39 @@ fn an_unconverged_fsi_window_stops_the_run_with_its_history() {
             "max_iterations = 2\non_max_iterations = \"continue\"",
         )
     };
-    let out = dir.join("accepted");
-    let case = fsi_case(&dir, 2, &accept);
-    let o = valsalva()
-        .arg("run")
-        .arg(&case)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let dir = scratch("fsi-unconverged-accepted");
+    let o = run_case(&dir, &fsi_text(2, &accept), "run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&out);
+    let s = summary(&dir.join("out"));
     assert_eq!(s["unconverged_steps"].as_u64(), Some(2), "{s}");
+}
+
+/// Non-matching fluid and wall meshes are refused: a wall of another resolution at
+/// `valsalva check` (the field lengths differ, both participants named), a wall of the same
+/// resolution in another place at the first exchange (the node, the field and the fluid's face
+/// named).
+#[test]
+fn non_matching_fluid_and_wall_meshes_are_refused() {
+    let dir = scratch("fsi-nonmatching");
+    let coarse = |t: String| t.replace("elements = [1, 2, 10]", "elements = [1, 2, 8]");
+    let o = run_case(&dir, &fsi_text(2, &coarse), "check");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("lumen_") && err.contains("fluid") && err.contains("artery"),
+        "{err}"
+    );
+    let moved = |t: String| {
+        t.replace("inner_radius = 0.5", "inner_radius = 0.51")
+            .replace("x = [0.0, 0.5, 2.5]", "x = [0.0, 0.55, 2.5]")
+    };
+    let o = run_case(&dir, &fsi_text(2, &moved), "run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("lumen_reference")
+            && err.contains("face `lumen`")
+            && err.contains("not conforming"),
+        "{err}"
+    );
 }
