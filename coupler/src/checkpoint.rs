@@ -167,19 +167,7 @@ mod tests {
     use crate::case::Producer;
 
     fn field(name: &str, values: &[f64]) -> Field {
-        let mut f = Field {
-            name: name.into(),
-            producer: Producer::Coupler,
-            consumers: vec![0],
-            len: 0,
-            value: Vec::new(),
-            raw: Vec::new(),
-            prev_raw: Vec::new(),
-            consumed: Vec::new(),
-            version: 0,
-            group: None,
-            window_start: Vec::new(),
-        };
+        let mut f = Field::new(name, Producer::Coupler, vec![0]);
         f.allocate(values.len());
         f.value.copy_from_slice(values);
         f.consumed

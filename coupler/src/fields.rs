@@ -42,6 +42,23 @@ pub(crate) struct Field {
 }
 
 impl Field {
+    /// A field with no length yet ([`allocate`](Self::allocate) sizes it), no group.
+    pub fn new(name: &str, producer: Producer, consumers: Vec<usize>) -> Self {
+        Self {
+            name: name.into(),
+            producer,
+            consumers,
+            len: 0,
+            value: Vec::new(),
+            raw: Vec::new(),
+            prev_raw: Vec::new(),
+            consumed: Vec::new(),
+            version: 0,
+            group: None,
+            window_start: Vec::new(),
+        }
+    }
+
     /// Gives the field its length (zeros everywhere).
     pub fn allocate(&mut self, len: usize) {
         self.len = len;
@@ -95,24 +112,15 @@ pub(crate) fn fields_of(case: &Case) -> Vec<Field> {
     let mut fields: Vec<Field> = case
         .fields()
         .iter()
-        .map(|(name, p)| Field {
-            name: name.clone(),
-            producer: *p,
-            consumers: case
+        .map(|(name, p)| {
+            let consumers = case
                 .participant
                 .iter()
                 .enumerate()
                 .filter(|(_, q)| q.reads.contains(name))
                 .map(|(i, _)| i)
-                .collect(),
-            len: 0,
-            value: Vec::new(),
-            raw: Vec::new(),
-            prev_raw: Vec::new(),
-            consumed: Vec::new(),
-            version: 0,
-            group: None,
-            window_start: Vec::new(),
+                .collect();
+            Field::new(name, *p, consumers)
         })
         .collect();
     for (g, a) in case.coupling.acceleration.iter().enumerate() {
