@@ -398,3 +398,33 @@ fn non_matching_fluid_and_wall_meshes_are_refused() {
         "{err}"
     );
 }
+
+/// A wall element inverted by the solid in a coupled run (the elastic tube under constant
+/// under-relaxation 0.1, which overshoots in the first window) ends the run naming the
+/// process, the step, the coupling iteration and the element.
+#[test]
+fn an_inverted_wall_element_is_named_with_its_step() {
+    let dir = scratch("fsi-inverted");
+    let text = std::fs::read_to_string(verify_cases().join("elastic-tube-3d.toml")).unwrap();
+    let text = text
+        .replace("steps = 200", "steps = 2")
+        .replace("elements = [2, 20]", "elements = [2, 10]")
+        .replace("elements = [1, 2, 20]", "elements = [1, 2, 10]")
+        .replace("method = \"iqn-ils\"", "method = \"constant\"");
+    let o = run_case(&dir, &text, "run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("participant `artery`")
+            && err.contains("at step 0")
+            && err.contains("coupling iteration")
+            && err.contains("inverted element: patch"),
+        "{err}"
+    );
+    assert!(
+        summary(&dir.join("out"))["status"]
+            .as_str()
+            .unwrap()
+            .starts_with("error")
+    );
+}
