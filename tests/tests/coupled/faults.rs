@@ -315,6 +315,13 @@ fn a_failing_participant_is_named_with_its_message() {
     );
 }
 
+/// The stderr of a run or check that must fail (asserted).
+fn failure(o: &std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!o.status.success(), "{err}");
+    err
+}
+
 /// The prestressed-tube case (the real fluid and artery) with `steps` steps and `edit` applied.
 fn fsi_text(steps: u64, edit: &dyn Fn(String) -> String) -> String {
     let text = std::fs::read_to_string(verify_cases().join("prestressed-tube.toml")).unwrap();
@@ -343,8 +350,7 @@ fn an_unconverged_fsi_window_stops_the_run_with_its_history() {
     let dir = scratch("fsi-unconverged");
     let few = |t: String| t.replace("max_iterations = 60", "max_iterations = 2");
     let o = run_case(&dir, &fsi_text(2, &few), "run");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
+    let err = failure(&o);
     assert!(
         err.contains("did not converge in 2 iterations at step 0")
             && err.contains("lumen_displacement"),
@@ -378,8 +384,7 @@ fn non_matching_fluid_and_wall_meshes_are_refused() {
     let dir = scratch("fsi-nonmatching");
     let coarse = |t: String| t.replace("elements = [1, 2, 10]", "elements = [1, 2, 8]");
     let o = run_case(&dir, &fsi_text(2, &coarse), "check");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
+    let err = failure(&o);
     assert!(
         err.contains("lumen_") && err.contains("fluid") && err.contains("artery"),
         "{err}"
@@ -389,8 +394,7 @@ fn non_matching_fluid_and_wall_meshes_are_refused() {
             .replace("x = [0.0, 0.5, 2.5]", "x = [0.0, 0.55, 2.5]")
     };
     let o = run_case(&dir, &fsi_text(2, &moved), "run");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
+    let err = failure(&o);
     assert!(
         err.contains("lumen_reference")
             && err.contains("face `lumen`")
@@ -412,8 +416,7 @@ fn an_inverted_wall_element_is_named_with_its_step() {
         .replace("elements = [1, 2, 20]", "elements = [1, 2, 10]")
         .replace("method = \"iqn-ils\"", "method = \"constant\"");
     let o = run_case(&dir, &text, "run");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
+    let err = failure(&o);
     assert!(
         err.contains("participant `artery`")
             && err.contains("at step 0")
