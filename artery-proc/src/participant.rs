@@ -19,6 +19,7 @@
 //! # name = "mid"                        # <name>_displacement_x|y|z and <name>_radial
 //! # x = [0.0, 0.5, 2.5]                 # (the displacement along (x, y)/|(x, y)|), cm
 //! # rigid = false                      # true: held at the reference, no solve (a rigid wall)
+//! # warm_start = true                  # Newton from the last coupling iterate (default)
 //! [participant.params.mesh]            # a ring tube …
 //! inner_radius = 1.0
 //! outer_radius = 1.25
@@ -99,6 +100,11 @@ pub struct Params {
     /// velocity written (the rigid-wall flow of `valsalva prestress --from-fluid`).
     #[serde(default)]
     pub rigid: bool,
+    /// Start each coupling iteration's Newton solve after a window's first from the previous
+    /// iteration's displacement instead of the predictor (the step still starts from the
+    /// accepted state; at least one correction is made). Default true.
+    #[serde(default = "yes")]
+    pub warm_start: bool,
 }
 
 /// A named point of the wall (reference coordinates).
@@ -113,6 +119,9 @@ pub struct ProbeSpec {
 
 fn one() -> f64 {
     1.0
+}
+fn yes() -> bool {
+    true
 }
 fn default_damping() -> f64 {
     1e4
@@ -319,6 +328,9 @@ pub struct ArteryParticipant {
     out_dir: PathBuf,
     writer: Option<(Tessellation, XdmfWriter)>,
     last_info: usize,
+    /// Whether `next` holds an iterate of the current window (the next iteration's warm
+    /// start); dropped by accept and reject.
+    iterate: bool,
     attachment: Option<Attachment>,
     /// The probes, located once.
     probes: Option<Attachment>,
@@ -341,6 +353,7 @@ impl ArteryParticipant {
             out_dir: PathBuf::from(&cfg.out_dir),
             writer: None,
             last_info: 0,
+            iterate: false,
             attachment: None,
             probes: None,
         })
@@ -621,19 +634,20 @@ impl Subsolver for ArteryParticipant {
             let st = self.state.clone();
             return self.write_outputs(&st, Some(&st), step.alpha.alpha_f, outputs);
         }
-        // Every coupling iteration restarts from the prediction: outputs depend on inputs only.
+        // Every coupling iteration restarts from the accepted state; Newton starts from the
+        // prediction, or from the last iterate (warm), so outputs depend on inputs only (to
+        // the tolerance).
         let mut next = predict(&self.state, step.dt, step.alpha);
+        let mut newton = NewtonParams::default();
+        if self.params.warm_start && self.iterate {
+            next.u.copy_from_slice(&self.next.u);
+            newton.min_iterations = 1;
+        }
+        self.iterate = false;
         let prev = self.state.clone();
         let info = self
             .wall()
-            .step(
-                &prev,
-                &mut next,
-                step.dt,
-                step.alpha,
-                &loads,
-                &NewtonParams::default(),
-            )
+            .step(&prev, &mut next, step.dt, step.alpha, &loads, &newton)
             .map_err(|e| {
                 format!(
                     "artery at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
@@ -642,11 +656,18 @@ impl Subsolver for ArteryParticipant {
             })?;
         self.last_info = info.residuals.len();
         self.next = next;
+        self.iterate = true;
         let nx = self.next.clone();
         self.write_outputs(&nx, Some(&prev), step.alpha.alpha_f, outputs)
     }
 
+    fn reject(&mut self, _step: &StepInfo) -> SolverResult<()> {
+        self.iterate = false;
+        Ok(())
+    }
+
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.iterate = false;
         self.state = self.next.clone();
         if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)
         {
@@ -702,6 +723,7 @@ impl Subsolver for ArteryParticipant {
             protocol::message::decode(bytes).map_err(|e| format!("artery checkpoint: {e}"))?;
         st.check_len(self.state.u.len(), "artery")?;
         self.state = st;
+        self.iterate = false;
         Ok(())
     }
 }

@@ -16,6 +16,7 @@
 //!   linear elasticity factored once;
 //! - [`participant`]: the case parameters (mesh, boundaries, outlets, immersed points), the
 //!   fields, the results;
+//! - [`waveform`]: a traction face's pressure as a table of time (the LV pressure);
 //! - [`sampling`]: cutting planes (velocity on a grid, flow rate through the section);
 //! - [`schafer_turek`]: the 3D-1Z cylinder benchmark's multipatch mesh and measurements;
 //! - [`verify`]: the verification checks (`fluid-proc verify`, `valsalva verify fluid-*`).
@@ -29,6 +30,7 @@ pub mod schafer_turek;
 pub mod solver;
 pub mod verify;
 pub mod vms;
+pub mod waveform;
 
 use protocol::message::Configure;
 use protocol::{SolverResult, Subsolver};

@@ -11,6 +11,7 @@
 //! viscosity = 0.03                       # g/(cm s)
 //! output_every = 10                      # steps between XDMF outputs (0: none)
 //! substeps = 2                           # halvings allowed to a failing step (default 0)
+//! # warm_start = true                   # Newton from the last coupling iterate (default)
 //! [participant.params.mesh]              # an O-grid pipe along z …
 //! radius = 0.5
 //! length = 5.0
@@ -24,7 +25,8 @@
 //! [[participant.params.boundary]]
 //! face = "inlet"
 //! kind = "pressure"
-//! input = "inlet_pressure"               # or value = 1333.2 (dyn/cm²), or value_mmhg = 10
+//! input = "inlet_pressure"               # or value = 1333.2 (dyn/cm²), or value_mmhg = 10,
+//!                                        # or table_mmhg = [[t, p], …] (+ period; waveform)
 //! backflow = 0.0                         # γ (default 0.5)
 //! [[participant.params.boundary]]
 //! face = "outlet"
@@ -89,8 +91,11 @@ use serde::Deserialize;
 use crate::FluidError;
 use crate::mesh_motion::MeshMotion;
 use crate::sampling::{Plane, PlaneSampler};
-use crate::solver::{FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr};
+use crate::solver::{
+    FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr, WarmStart,
+};
 use crate::vms::{Fluid, Stabilization};
+use crate::waveform::PressureTable;
 use iga::multipatch::ogrid_pipe as pipe;
 
 /// 1 mmHg in dyn/cm².
@@ -114,6 +119,11 @@ pub struct Params {
     /// run. Every split is reported (`fluid_substeps`, and a line in the log).
     #[serde(default)]
     pub substeps: usize,
+    /// Start each coupling iteration's Newton solve after a window's first from the previous
+    /// iteration's solution (the step still starts from the accepted state; the tolerance is
+    /// taken against the first iteration's predictor residual). Default true.
+    #[serde(default = "yes")]
+    pub warm_start: bool,
     /// The mesh.
     pub mesh: MeshParams,
     /// Boundary conditions.
@@ -249,6 +259,10 @@ pub struct PlaneSpec {
     pub samples: usize,
 }
 
+fn yes() -> bool {
+    true
+}
+
 fn default_samples() -> usize {
     41
 }
@@ -335,6 +349,10 @@ pub struct BoundarySpec {
     pub value_mmhg: Option<f64>,
     /// The input field that sets the pressure.
     pub input: Option<String>,
+    /// The pressure as a table of (t in s, p in mmHg), linear between rows ([`crate::waveform`]).
+    pub table_mmhg: Option<Vec<[f64; 2]>>,
+    /// The table's period in s (t is taken modulo it).
+    pub period: Option<f64>,
     /// Resistance R.
     pub r: Option<f64>,
     /// Resistance offset p₀ (dyn/cm²).
@@ -378,6 +396,8 @@ pub struct FluidParticipant {
     solver: Option<FluidSolver>,
     /// (input field, traction index).
     pressure_inputs: Vec<(String, usize)>,
+    /// Pressures given as tables of time, and their traction faces.
+    pressure_tables: Vec<(PressureTable, usize)>,
     /// Traction faces by name.
     traction_faces: Vec<String>,
     accepted: Option<FluidState>,
@@ -389,8 +409,15 @@ pub struct FluidParticipant {
     probes: Vec<(String, PointRow)>,
     wall: Option<Wall>,
     last_newton: usize,
+    /// Newton iterations of the window so far (all its coupling iterations).
+    window_newton: usize,
+    /// Seconds of the window so far in assembly, in linear solves and in the mesh motion.
+    window_seconds: [f64; 3],
     /// Sub-steps the last solve took (0: whole).
     last_substeps: usize,
+    /// The last coupling iteration's solution and its window's predictor residual, the next
+    /// iteration's warm start.
+    warm: Option<WarmStart>,
 }
 
 impl FluidParticipant {
@@ -405,6 +432,7 @@ impl FluidParticipant {
             params,
             solver: None,
             pressure_inputs: Vec::new(),
+            pressure_tables: Vec::new(),
             traction_faces: Vec::new(),
             accepted: None,
             out_dir: PathBuf::from(&cfg.out_dir),
@@ -414,7 +442,10 @@ impl FluidParticipant {
             probes: Vec::new(),
             wall: None,
             last_newton: 0,
+            window_newton: 0,
+            window_seconds: [0.0; 3],
             last_substeps: 0,
+            warm: None,
         })
     }
 
@@ -432,6 +463,7 @@ impl FluidParticipant {
         };
         let mut s = FluidSolver::new(mesh, fluid, Stabilization::default())?;
         self.pressure_inputs.clear();
+        self.pressure_tables.clear();
         self.traction_faces.clear();
         // Velocity faces first, no-slip last (they win on shared control points).
         let mut order: Vec<usize> = (0..p.boundary.len()).collect();
@@ -508,15 +540,32 @@ impl FluidParticipant {
                     self.traction_faces.push(b.face.clone());
                     match b.kind.as_str() {
                         "pressure" => {
+                            let given = [
+                                b.input.is_some(),
+                                b.value.is_some() || b.value_mmhg.is_some(),
+                                b.table_mmhg.is_some(),
+                            ];
+                            if given.iter().filter(|&&g| g).count() > 1 {
+                                return Err(FluidError::parameter(
+                                    &field("input"),
+                                    "give one of `input`, a value and `table_mmhg`",
+                                )
+                                .into());
+                            }
+                            if b.period.is_some() && b.table_mmhg.is_none() {
+                                return Err(FluidError::parameter(
+                                    &field("period"),
+                                    "a period belongs to a `table_mmhg`",
+                                )
+                                .into());
+                            }
                             if let Some(input) = &b.input {
-                                if b.value.is_some() || b.value_mmhg.is_some() {
-                                    return Err(FluidError::parameter(
-                                        &field("input"),
-                                        "give `input` or a value, not both",
-                                    )
-                                    .into());
-                                }
                                 self.pressure_inputs.push((input.clone(), t));
+                            } else if let Some(rows) = &b.table_mmhg {
+                                let tab =
+                                    PressureTable::from_mmhg(rows, b.period, &field("table_mmhg"))?;
+                                s.set_pressure(t, tab.at(0.0));
+                                self.pressure_tables.push((tab, t));
                             } else {
                                 s.set_pressure(t, pressure()?);
                             }
@@ -884,6 +933,10 @@ impl Subsolver for FluidParticipant {
         for (field, t) in &self.pressure_inputs {
             s.set_pressure(*t, inputs.get(field)?[0]);
         }
+        for (tab, t) in &self.pressure_tables {
+            s.set_pressure(*t, tab.at(step.t_alpha_f()));
+        }
+        let t_motion = std::time::Instant::now();
         if let Some(w) = self.wall.as_mut() {
             if w.perm.is_none() {
                 w.match_reference(inputs.get(WALL_INPUTS[0])?)?;
@@ -923,6 +976,7 @@ impl Subsolver for FluidParticipant {
                 .collect();
             s.set_velocity_values(&w.nodes, &vals)?;
         }
+        let motion_seconds = t_motion.elapsed().as_secs_f64();
         if let Some(spec) = &self.params.immersed {
             let vec3 = |v: &[f64]| v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();
             let pts = Immersed {
@@ -944,12 +998,36 @@ impl Subsolver for FluidParticipant {
             substeps: self.params.substeps,
             ..NewtonParams::default()
         };
+        // The window's first iteration has no warm start (accept and reject drop it).
+        let first = self.warm.is_none();
+        let warm_scale = match self.warm.take() {
+            Some(w) => {
+                let scale = w.scale;
+                s.warm_start(w)?;
+                Some(scale)
+            }
+            _ => None,
+        };
         let info = s.step(step.dt, a, &newton).map_err(|e| {
             format!(
                 "fluid at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
                 step.step, step.t
             )
         })?;
+        if first {
+            self.window_newton = 0;
+            self.window_seconds = [0.0; 3];
+        }
+        self.window_newton += info.iterations;
+        self.window_seconds[0] += info.assembly_seconds;
+        self.window_seconds[1] += info.solve_seconds;
+        self.window_seconds[2] += motion_seconds;
+        if self.params.warm_start {
+            self.warm = Some(WarmStart {
+                x: s.state().to_vec(),
+                scale: warm_scale.unwrap_or(info.residuals.first().copied().unwrap_or(0.0)),
+            });
+        }
         self.last_newton = info.iterations;
         self.last_substeps = info.substeps;
         if info.substeps > 0 {
@@ -989,10 +1067,27 @@ impl Subsolver for FluidParticipant {
             });
         }
         self.accepted = Some(s.save());
+        self.warm = None;
         let mut q = vec![
             Quantity {
                 name: "fluid_newton_iterations".into(),
                 value: self.last_newton as f64,
+            },
+            Quantity {
+                name: "fluid_newton_per_window".into(),
+                value: self.window_newton as f64,
+            },
+            Quantity {
+                name: "fluid_assembly_seconds".into(),
+                value: self.window_seconds[0],
+            },
+            Quantity {
+                name: "fluid_linear_seconds".into(),
+                value: self.window_seconds[1],
+            },
+            Quantity {
+                name: "fluid_mesh_motion_seconds".into(),
+                value: self.window_seconds[2],
             },
             Quantity {
                 name: "fluid_substeps".into(),
@@ -1000,10 +1095,14 @@ impl Subsolver for FluidParticipant {
             },
         ];
         q.append(&mut balance);
-        for face in &self.traction_faces {
+        for (k, face) in self.traction_faces.iter().enumerate() {
             q.push(Quantity {
                 name: format!("{face}_flow_rate"),
                 value: s.flow_rate(face)?,
+            });
+            q.push(Quantity {
+                name: format!("{face}_pressure"),
+                value: s.applied_pressure(k),
             });
         }
         for (name, row) in &self.probes {
@@ -1032,6 +1131,7 @@ impl Subsolver for FluidParticipant {
     }
 
     fn reject(&mut self, _step: &StepInfo) -> SolverResult<()> {
+        self.warm = None;
         let st = self.accepted.as_ref().expect("initialized");
         self.solver.as_mut().expect("initialized").restore(st)?;
         Ok(())
@@ -1051,6 +1151,7 @@ impl Subsolver for FluidParticipant {
                 .map_err(|e| format!("fluid checkpoint: {e}"))?;
         self.solver().restore(&st)?;
         self.accepted = Some(st);
+        self.warm = None;
         Ok(())
     }
 }

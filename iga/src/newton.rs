@@ -113,6 +113,11 @@ pub struct NewtonParams {
     pub floor: f64,
     /// The line search.
     pub line_search: LineSearch,
+    /// Evaluate the residual without the tangent where the iterate is expected to converge
+    /// (the first iterate the residual test may accept, or where quadratic convergence
+    /// predicts ‖r‖ below the tolerance), and the tangent only if it does not: for systems
+    /// whose tangent costs much more than their residual, solved from a good start.
+    pub lazy_tangent: bool,
 }
 
 impl Default for NewtonParams {
@@ -129,6 +134,7 @@ impl Default for NewtonParams {
                 c: 1e-4,
                 max_halvings: 8,
             },
+            lazy_tangent: false,
         }
     }
 }
@@ -181,12 +187,25 @@ pub fn solve<S: NonlinearSystem>(
     let (mut reference, mut r0) = (0.0, 0.0);
     let max_halvings = params.line_search.max_halvings();
     for it in 0..=params.max_iterations {
-        let tangent = it < params.max_iterations;
         let prev = info.residuals.last().copied();
+        // Lazy: the residual alone where this iterate may well pass the test (quadratic
+        // convergence from the last two residuals, r₂ ≈ r₁³/r₀², or, after the corrections
+        // `min_iterations` asks for, a warm start's first admissible iterate).
+        let lazy = params.lazy_tangent
+            && it > 0
+            && it >= params.min_iterations
+            && match info.residuals.len() {
+                0 | 1 => it == params.min_iterations,
+                n => {
+                    let (a, b) = (info.residuals[n - 2], info.residuals[n - 1]);
+                    a > 0.0 && b * (b / a).powi(2) <= params.rtol * reference + params.atol
+                }
+            };
+        let tangent = it < params.max_iterations && !lazy;
         // Evaluate the trial; halve the step while the line search refuses it.
         let (mut alpha, mut halvings) = (1.0, 0);
         let (norm, scale) = loop {
-            let searching = it > 0 && tangent && halvings < max_halvings;
+            let searching = it > 0 && it < params.max_iterations && halvings < max_halvings;
             match sys.residual(x, &mut r, tangent) {
                 Ok(scale) => {
                     let norm = sys.norm(&r);
@@ -232,6 +251,10 @@ pub fn solve<S: NonlinearSystem>(
         }
         if it == params.max_iterations {
             break;
+        }
+        if lazy {
+            // Not converged after all: the tangent at the same iterate.
+            sys.residual(x, &mut r, true)?;
         }
         sys.correction(&r, &mut dx)?;
         info.iterations += 1;
@@ -556,6 +579,66 @@ mod tests {
         let info = solve(&mut Atan, &mut x, &NewtonParams::default()).unwrap();
         assert_eq!(info.halvings, 0);
         assert!(info.iterations <= 5, "{info:?}");
+    }
+
+    /// r(x) = x³ − 8 with the tangent counted: the lazy tangent reaches the same root in the
+    /// same corrections and skips the tangent at the converged iterate (and, from a warm start
+    /// that must correct once, at the first admissible one).
+    #[test]
+    fn a_lazy_tangent_skips_the_tangent_where_newton_converges() {
+        struct Cube {
+            x0: f64,
+            tangents: usize,
+        }
+        impl NonlinearSystem for Cube {
+            type Error = String;
+            fn residual_len(&self) -> usize {
+                1
+            }
+            fn residual(&mut self, x: &[f64], r: &mut [f64], t: bool) -> Result<f64, String> {
+                r[0] = x[0].powi(3) - 8.0;
+                if t {
+                    self.x0 = x[0];
+                    self.tangents += 1;
+                }
+                Ok(0.0)
+            }
+            fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), String> {
+                dx[0] = -r[0] / (3.0 * self.x0 * self.x0);
+                Ok(())
+            }
+        }
+        let p = NewtonParams {
+            rtol: 1e-12,
+            ..NewtonParams::default()
+        };
+        let lazy = NewtonParams {
+            lazy_tangent: true,
+            ..p
+        };
+        let run = |params: &NewtonParams, x0: f64| {
+            let mut sys = Cube {
+                x0: 0.0,
+                tangents: 0,
+            };
+            let mut x = [x0];
+            let info = solve(&mut sys, &mut x, params).unwrap();
+            assert!((x[0] - 2.0).abs() < 1e-12, "{x:?}");
+            (info.iterations, sys.tangents)
+        };
+        let (it_eager, t_eager) = run(&p, 3.0);
+        let (it_lazy, t_lazy) = run(&lazy, 3.0);
+        assert_eq!(it_eager, it_lazy);
+        assert_eq!(t_eager, it_eager + 1, "a tangent at every iterate");
+        assert_eq!(t_lazy, it_lazy, "none at the converged one");
+        // A warm start that must correct once and then converges: one tangent.
+        let warm = NewtonParams {
+            min_iterations: 1,
+            rtol: 1e-6,
+            ..lazy
+        };
+        let (it, t) = run(&warm, 2.0 + 1e-6);
+        assert_eq!((it, t), (1, 1));
     }
 
     /// x² = λ·4 with a solve that refuses increments larger than 0.3 (as Newton does when a

@@ -16,6 +16,9 @@ pub struct NewtonParams {
     /// Also converged when an update ‖Δy‖ ≤ `dtol` ‖y‖ (the residual has reached its
     /// round-off floor).
     pub dtol: f64,
+    /// Corrections made at least (1 for a warm start from an earlier iterate, so that its
+    /// result follows its loads, not only the tolerance).
+    pub min_iterations: usize,
 }
 
 impl NewtonParams {
@@ -27,12 +30,13 @@ impl NewtonParams {
             rtol: self.rtol,
             atol: self.atol,
             dtol: self.dtol,
-            min_iterations: 0,
+            min_iterations: self.min_iterations,
             floor: 0.0,
             line_search: LineSearch::Growth {
                 factor: 1e3,
                 max_halvings: 10,
             },
+            lazy_tangent: false,
         }
     }
 }
@@ -44,6 +48,7 @@ impl Default for NewtonParams {
             rtol: 1e-9,
             atol: 0.0,
             dtol: 1e-13,
+            min_iterations: 0,
         }
     }
 }

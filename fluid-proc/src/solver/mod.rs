@@ -142,6 +142,22 @@ pub struct FluidSolver {
     /// The residual rows of the constrained unknowns at the last converged solve or step,
     /// before the constraints replaced them (zero elsewhere): the consistent reactions.
     reaction: Option<Vec<f64>>,
+    /// Where the next step's Newton iteration starts instead of the predictor
+    /// ([`FluidSolver::warm_start`]), taken by that step.
+    warm: Option<WarmStart>,
+}
+
+/// A start for the next step's Newton iteration other than the predictor: the unknowns at
+/// n + 1 of an earlier solve of the same step (the previous coupling iteration's), and the
+/// residual norm of that step's predictor, against which the relative tolerance is then taken
+/// (so that a warm-started solve stops at the accuracy of a cold one, not rtol below its own
+/// smaller first residual).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WarmStart {
+    /// u, p at n + 1 (velocity data are imposed on them again).
+    pub x: Vec<f64>,
+    /// ‖R‖ of the step's predictor.
+    pub scale: f64,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -198,6 +214,7 @@ impl FluidSolver {
             locator: None,
             immersed: None,
             reuse_preconditioner: true,
+            warm: None,
             direct_fallback: true,
             factorizations: 0,
             immersed_nanos: std::sync::atomic::AtomicU64::new(0),
@@ -378,6 +395,33 @@ impl FluidSolver {
             }
         }
         self.reaction = None;
+        self.warm = None;
+        Ok(())
+    }
+
+    /// Starts the next [`step`](Self::step)'s Newton iteration from `warm` instead of the
+    /// predictor (until then; [`restore`](Self::restore) drops it). A coupled participant
+    /// gives each coupling iteration after the first the previous one's solution: the state
+    /// it steps from is still the accepted one, only Newton's first iterate differs, and with
+    /// the tolerance taken against the predictor's residual the converged step is the same to
+    /// that tolerance.
+    ///
+    /// # Errors
+    /// [`FluidError::Parameter`] if `warm.x` is not of the unknowns' length or its scale is
+    /// not finite and non-negative.
+    pub fn warm_start(&mut self, warm: WarmStart) -> Result<(), FluidError> {
+        if warm.x.len() != self.up.len() || !(warm.scale.is_finite() && warm.scale >= 0.0) {
+            return Err(FluidError::parameter(
+                "warm start",
+                format!(
+                    "{} unknowns with scale {} for a fluid of {}",
+                    warm.x.len(),
+                    warm.scale,
+                    self.up.len()
+                ),
+            ));
+        }
+        self.warm = Some(warm);
         Ok(())
     }
 

@@ -37,9 +37,9 @@ impl Default for NewtonParams {
 }
 
 impl NewtonParams {
-    /// The shared driver's parameters: these tolerances and the Armijo line search (a
+    /// The shared driver's parameters: these tolerances, the Armijo line search (a
     /// correction is halved, up to six times, until the residual falls by at least 1e-4 of the
-    /// step fraction; a full Newton step passes near the solution).
+    /// step fraction; a full Newton step passes near the solution) and the lazy tangent.
     pub fn driver(&self) -> newton::NewtonParams {
         newton::NewtonParams {
             max_iterations: self.max_iter,
@@ -52,6 +52,9 @@ impl NewtonParams {
                 c: 1e-4,
                 max_halvings: 6,
             },
+            // The tangent costs several residuals (the element matrices): skip it at the
+            // iterate that converges.
+            lazy_tangent: true,
         }
     }
 }
@@ -87,7 +90,7 @@ impl FluidSolver {
         let x0 = self.up.clone();
         let mut x = x0;
         self.impose(&mut x);
-        let info = self.newton(&mut x, params, |x| Levels::steady(x.to_vec()))?;
+        let info = self.newton(&mut x, params, 0.0, |x| Levels::steady(x.to_vec()))?;
         self.up = x;
         Ok(info)
     }
@@ -176,7 +179,10 @@ impl FluidSolver {
         let af = alpha.alpha_f;
         let un = self.up.clone();
         let an = self.acc.clone();
-        let mut x: Vec<f64> = un.iter().map(|&y| first_order::predict(y)).collect();
+        let (mut x, scale) = match self.warm.take() {
+            Some(w) => (w.x, w.scale),
+            None => (un.iter().map(|&y| first_order::predict(y)).collect(), 0.0),
+        };
         self.impose(&mut x);
         // Velocities at n + αf and their rates at n + αm; the pressure (every fourth
         // unknown) has no rate and enters at n + 1.
@@ -193,7 +199,7 @@ impl FluidSolver {
             (up, acc)
         };
         let tangent = first_order::Tangent::new(dt, alpha);
-        let info = self.newton(&mut x, params, |x| {
+        let info = self.newton(&mut x, params, scale, |x| {
             let (up, acc) = level(x);
             Levels {
                 up,
@@ -259,11 +265,13 @@ impl FluidSolver {
     }
 
     /// The shared Newton driver ([`iga::newton`], Armijo line search) on the residual at the
-    /// levels `levels` gives for each iterate.
+    /// levels `levels` gives for each iterate; the relative tolerance is taken against the
+    /// larger of the first residual and `scale` (> 0: a warm start, corrected at least once).
     pub(super) fn newton(
         &mut self,
         x: &mut [f64],
         params: &NewtonParams,
+        scale: f64,
         levels: impl Fn(&[f64]) -> Levels,
     ) -> Result<NewtonInfo, FluidError> {
         let n = x.len();
@@ -283,11 +291,19 @@ impl FluidSolver {
             rank_one: Vec::new(),
             reaction: vec![0.0; n],
             levels,
+            scale,
             linear: params.linear,
             info: NewtonInfo::default(),
             solver: self,
         };
-        let result = newton::solve(&mut sys, x, &params.driver());
+        // A warm start (scale > 0) may already meet the tolerance at its boundary data's new
+        // values while its interior still holds the last iterate's: one correction at least
+        // (quadratic near the solution) makes the solve consistent with its data.
+        let mut driver = params.driver();
+        if scale > 0.0 {
+            driver.min_iterations = driver.min_iterations.max(1);
+        }
+        let result = newton::solve(&mut sys, x, &driver);
         let FluidSystem {
             matrix,
             reaction,
@@ -334,6 +350,8 @@ pub(super) struct FluidSystem<'s, L> {
     fixed: Vec<usize>,
     zeros: Vec<f64>,
     levels: L,
+    /// The residual scale reported to the driver (0: the first residual).
+    scale: f64,
     linear: LinearSolver,
     info: NewtonInfo,
 }
@@ -357,7 +375,7 @@ impl<L: Fn(&[f64]) -> Levels> NonlinearSystem for FluidSystem<'_, L> {
             r[k] = 0.0;
         }
         self.info.assembly_seconds += t0.elapsed().as_secs_f64();
-        Ok(0.0)
+        Ok(self.scale)
     }
 
     fn correction(&mut self, r: &[f64], dx: &mut [f64]) -> Result<(), FluidError> {

@@ -147,3 +147,70 @@ fn immersed_tangent_matches_finite_differences() {
         norm(&kv)
     );
 }
+
+/// A coupling iteration's warm start: a step started from the solution of the same step under
+/// slightly different data (the previous iteration's) reaches the cold step's solution under
+/// the new data to the cold step's accuracy in fewer Newton iterations, from the accepted
+/// state.
+#[test]
+fn a_warm_started_step_matches_the_cold_step_in_fewer_iterations() {
+    let mut s =
+        FluidSolver::new(pipe(0.5, 2.0, 2, 6), Fluid::BLOOD, Stabilization::default()).unwrap();
+    s.set_velocity(&["lumen"], |_| [0.0; 3]).unwrap();
+    let inlet = s.add_traction("inlet", 0.0, 0.5).unwrap();
+    s.add_traction("outlet", 0.0, 0.5).unwrap();
+    let ga = GenAlpha::from_rho_inf(0.5);
+    let (dt, p) = (1e-2, 1333.2);
+    // A developing flow (about 1 m/s): convection makes the step nonlinear.
+    s.set_pressure(inlet, p);
+    for _ in 0..3 {
+        s.step(dt, ga, &NewtonParams::default()).unwrap();
+    }
+    let accepted = s.save();
+    // The previous coupling iteration: 1 % less pressure.
+    s.set_pressure(inlet, 0.99 * p);
+    let prev = s.step(dt, ga, &NewtonParams::default()).unwrap();
+    let warm = WarmStart {
+        x: s.state().to_vec(),
+        scale: prev.residuals[0],
+    };
+    // The cold step under the new data.
+    s.restore(&accepted).unwrap();
+    s.set_pressure(inlet, p);
+    let cold = s.step(dt, ga, &NewtonParams::default()).unwrap();
+    let x_cold = s.state().to_vec();
+    // The warm one.
+    s.restore(&accepted).unwrap();
+    s.warm_start(warm).unwrap();
+    let hot = s.step(dt, ga, &NewtonParams::default()).unwrap();
+    let x_hot = s.state().to_vec();
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let diff: Vec<f64> = x_hot.iter().zip(&x_cold).map(|(a, b)| a - b).collect();
+    let rel = norm(&diff) / norm(&x_cold);
+    assert!(cold.iterations >= 3, "{cold:?}");
+    assert!(
+        hot.iterations >= 1 && hot.iterations < cold.iterations,
+        "warm {} vs cold {}",
+        hot.iterations,
+        cold.iterations
+    );
+    // Both converged to rtol 1e-8 of the predictor residual.
+    assert!(
+        *hot.residuals.last().unwrap() <= 1e-8 * cold.residuals[0] * 1.5,
+        "{hot:?}"
+    );
+    // (1.7e-11 measured.)
+    assert!(rel < 1e-9, "warm vs cold: {rel:e}");
+    eprintln!(
+        "warm start: {} vs {} Newton iterations, difference {rel:.2e}",
+        hot.iterations, cold.iterations
+    );
+    // A warm start of the wrong length is refused.
+    assert!(
+        s.warm_start(WarmStart {
+            x: vec![0.0; 3],
+            scale: 1.0
+        })
+        .is_err()
+    );
+}

@@ -68,6 +68,7 @@ impl NewtonParams {
                 factor: 1e3,
                 max_halvings: 10,
             },
+            lazy_tangent: false,
         }
     }
 }
