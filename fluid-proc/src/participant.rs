@@ -1068,32 +1068,20 @@ impl Subsolver for FluidParticipant {
         }
         self.accepted = Some(s.save());
         self.warm = None;
-        let mut q = vec![
-            Quantity {
-                name: "fluid_newton_iterations".into(),
-                value: self.last_newton as f64,
-            },
-            Quantity {
-                name: "fluid_newton_per_window".into(),
-                value: self.window_newton as f64,
-            },
-            Quantity {
-                name: "fluid_assembly_seconds".into(),
-                value: self.window_seconds[0],
-            },
-            Quantity {
-                name: "fluid_linear_seconds".into(),
-                value: self.window_seconds[1],
-            },
-            Quantity {
-                name: "fluid_mesh_motion_seconds".into(),
-                value: self.window_seconds[2],
-            },
-            Quantity {
-                name: "fluid_substeps".into(),
-                value: self.last_substeps as f64,
-            },
-        ];
+        let mut q: Vec<Quantity> = [
+            ("fluid_newton_iterations", self.last_newton as f64),
+            ("fluid_newton_per_window", self.window_newton as f64),
+            ("fluid_assembly_seconds", self.window_seconds[0]),
+            ("fluid_linear_seconds", self.window_seconds[1]),
+            ("fluid_mesh_motion_seconds", self.window_seconds[2]),
+            ("fluid_substeps", self.last_substeps as f64),
+        ]
+        .into_iter()
+        .map(|(name, value)| Quantity {
+            name: name.into(),
+            value,
+        })
+        .collect();
         q.append(&mut balance);
         for (k, face) in self.traction_faces.iter().enumerate() {
             q.push(Quantity {

@@ -232,6 +232,24 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         let f = if quick { None } else { Some(front(&sum, dt)?) };
         runs.push((format!("{}×{} fluid elements", fe[0], fe[1]), f, sum));
     }
+    if !quick {
+        // The benchmark's second step size, 2.5e-5 s, on the first mesh.
+        let (fe, ae) = meshes[0];
+        let mut fine = base.clone();
+        set_elements(&mut fine, "fluid", &fe)?;
+        set_elements(&mut fine, "artery", &ae)?;
+        let dt_fine = 0.25 * dt;
+        fine.time.dt = dt_fine;
+        fine.time.steps = Some(4 * steps);
+        fine.output.history = false;
+        let sum = ok(s.run(&fine, &format!("{CASE}-quarter-dt")))?;
+        let f = Some(front(&sum, dt_fine)?);
+        runs.push((
+            format!("{}×{} fluid elements, Δt {dt_fine:.1e} s", fe[0], fe[1]),
+            f,
+            sum,
+        ));
+    }
     let (e, h, r, nu, rho_f) = (3e6, 0.1, 0.5, 0.3, 1.0);
     let c = moens_korteweg(e, h, rho_f, r, nu);
     // The static compliance of the thick wall in plane strain (Lamé):
