@@ -409,7 +409,8 @@ pub struct FluidParticipant {
     probes: Vec<(String, PointRow)>,
     wall: Option<Wall>,
     last_newton: usize,
-    /// Newton iterations of the window so far (all its coupling iterations).
+    /// Newton iterations of the window so far (all its coupling iterations; reset by accept
+    /// and reject).
     window_newton: usize,
     /// Seconds of the window so far in assembly, in linear solves and in the mesh motion.
     window_seconds: [f64; 3],
@@ -999,14 +1000,13 @@ impl Subsolver for FluidParticipant {
             ..NewtonParams::default()
         };
         // The window's first iteration has no warm start (accept and reject drop it).
-        let first = self.warm.is_none();
         let warm_scale = match self.warm.take() {
             Some(w) => {
                 let scale = w.scale;
                 s.warm_start(w)?;
                 Some(scale)
             }
-            _ => None,
+            None => None,
         };
         let info = s.step(step.dt, a, &newton).map_err(|e| {
             format!(
@@ -1014,10 +1014,6 @@ impl Subsolver for FluidParticipant {
                 step.step, step.t
             )
         })?;
-        if first {
-            self.window_newton = 0;
-            self.window_seconds = [0.0; 3];
-        }
         self.window_newton += info.iterations;
         self.window_seconds[0] += info.assembly_seconds;
         self.window_seconds[1] += info.solve_seconds;
@@ -1082,6 +1078,8 @@ impl Subsolver for FluidParticipant {
             value,
         })
         .collect();
+        self.window_newton = 0;
+        self.window_seconds = [0.0; 3];
         q.append(&mut balance);
         for (k, face) in self.traction_faces.iter().enumerate() {
             q.push(Quantity {
@@ -1120,6 +1118,8 @@ impl Subsolver for FluidParticipant {
 
     fn reject(&mut self, _step: &StepInfo) -> SolverResult<()> {
         self.warm = None;
+        self.window_newton = 0;
+        self.window_seconds = [0.0; 3];
         let st = self.accepted.as_ref().expect("initialized");
         self.solver.as_mut().expect("initialized").restore(st)?;
         Ok(())
