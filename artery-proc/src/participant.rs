@@ -543,6 +543,7 @@ impl ArteryParticipant {
             decl.push(FieldDecl {
                 name: name.clone(),
                 len: Some(len),
+                follows: None,
             });
         }
         for name in &cfg.outputs {
@@ -560,6 +561,7 @@ impl ArteryParticipant {
             decl.push(FieldDecl {
                 name: name.clone(),
                 len: Some(len),
+                follows: None,
             });
         }
         Ok(decl)

@@ -74,10 +74,12 @@ impl Subsolver for Echo {
             FieldDecl {
                 name: "x".into(),
                 len: Some(n),
+                follows: None,
             },
             FieldDecl {
                 name: "y".into(),
                 len: Some(n),
+                follows: None,
             },
         ])
     }

@@ -335,6 +335,9 @@ pub struct Multiplier {
     pub structure_velocity: String,
     /// Unit normals at the constraint points (optional when dim = 1: n = 1).
     pub normal: Option<String>,
+    /// Area weights of the constraint points (one per point, optional): the recorded mean of
+    /// λ is then the area mean Σ w λ / Σ w, the mean traction the constraint carries.
+    pub weight: Option<String>,
     /// Components per point.
     #[serde(default = "one_usize")]
     pub dim: usize,
@@ -716,6 +719,14 @@ impl Case {
                 && !written.contains_key(n.as_str())
             {
                 return Err(self.err("multiplier.normal", format!("no participant writes `{n}`")));
+            }
+            if let Some(w) = &m.weight
+                && !fields.contains_key(w.as_str())
+            {
+                return Err(self.err(
+                    "multiplier.weight",
+                    format!("`{w}` is not a field a participant writes and another reads"),
+                ));
             }
             if m.normal.is_none() && m.dim != 1 {
                 return Err(self.err("multiplier.normal", "needed when dim > 1"));

@@ -13,7 +13,89 @@ use crate::case::Producer;
 use crate::fields;
 use crate::run::{Engine, configure};
 
+/// A declared length and the input an output's length follows.
+type Decl = (Option<usize>, Option<(String, usize)>);
+
 impl Engine<'_> {
+    /// Every field's length: the producer decides, by a number or as k values per value of one
+    /// of its inputs (resolved once that input's length is known); the multiplier has one value
+    /// per `dim` values of its fluid velocity.
+    ///
+    /// # Errors
+    /// An output without a length, an output that follows a field it does not read, and lengths
+    /// that cannot be resolved (a cycle).
+    fn field_lengths(
+        &self,
+        declared: &[BTreeMap<String, Decl>],
+    ) -> Result<Vec<usize>, CouplerError> {
+        let mut lens: Vec<Option<usize>> = vec![None; self.fields.len()];
+        loop {
+            let mut progress = false;
+            for f in 0..self.fields.len() {
+                if lens[f].is_some() {
+                    continue;
+                }
+                let name = &self.fields[f].name;
+                let len = match self.fields[f].producer {
+                    Producer::Participant(p) => {
+                        let pname = &self.peers.list[p].name;
+                        match declared[p].get(name) {
+                            Some((Some(l), _)) => Some(*l),
+                            Some((None, Some((input, k)))) => {
+                                if !self.peers.list[p]
+                                    .inputs
+                                    .iter()
+                                    .any(|&i| self.fields[i].name == *input)
+                                {
+                                    return Err(CouplerError::Interface(format!(
+                                        "`{pname}`: the length of its output `{name}` follows `{input}`, which it does not read"
+                                    )));
+                                }
+                                let i = fields::index(&self.fields, input)
+                                    .expect("an input is a field");
+                                lens[i].map(|l| k * l)
+                            }
+                            _ => {
+                                return Err(CouplerError::Interface(format!(
+                                    "`{pname}` declared no length for its output `{name}`"
+                                )));
+                            }
+                        }
+                    }
+                    Producer::Coupler => {
+                        let m = self.case.multiplier.as_ref().expect("multiplier field");
+                        let uf = fields::index(&self.fields, &m.fluid_velocity).expect("validated");
+                        match lens[uf] {
+                            Some(l) if l % m.dim != 0 => {
+                                return Err(CouplerError::Interface(format!(
+                                    "`{}` has {l} values, not a multiple of dim = {}",
+                                    m.fluid_velocity, m.dim
+                                )));
+                            }
+                            l => l.map(|l| l / m.dim),
+                        }
+                    }
+                };
+                if len.is_some() {
+                    lens[f] = len;
+                    progress = true;
+                }
+            }
+            if lens.iter().all(Option::is_some) {
+                return Ok(lens.into_iter().map(|l| l.expect("all resolved")).collect());
+            }
+            if !progress {
+                let open: Vec<&str> = (0..self.fields.len())
+                    .filter(|&f| lens[f].is_none())
+                    .map(|f| self.fields[f].name.as_str())
+                    .collect();
+                return Err(CouplerError::Interface(format!(
+                    "the lengths of {open:?} follow one another in a cycle"
+                )));
+            }
+        }
+    }
+
     /// Handshake, configuration, field channels, initial outputs.
     ///
     /// # Errors
@@ -90,54 +172,23 @@ impl Engine<'_> {
             self.peers
                 .send(i, &Down::Configure(cfg), "configure".into())?;
         }
-        let mut declared: Vec<BTreeMap<String, Option<usize>>> = Vec::new();
+        let mut declared: Vec<BTreeMap<String, Decl>> = Vec::new();
         for i in 0..self.peers.len() {
             match self.peers.wait(i)? {
-                Up::Configured { fields } => {
-                    declared.push(fields.into_iter().map(|f| (f.name, f.len)).collect())
-                }
+                Up::Configured { fields } => declared.push(
+                    fields
+                        .into_iter()
+                        .map(|f| (f.name, (f.len, f.follows)))
+                        .collect(),
+                ),
                 u => return Err(self.peers.unexpected(i, &u, "Configured")),
             }
         }
-        // Field lengths: the producer decides; consumers that care must agree.
-        for f in 0..self.fields.len() {
+        let lens = self.field_lengths(&declared)?;
+        for (f, len) in lens.into_iter().enumerate() {
             let name = self.fields[f].name.clone();
-            let len = match self.fields[f].producer {
-                Producer::Participant(p) => {
-                    declared[p].get(&name).copied().flatten().ok_or_else(|| {
-                        CouplerError::Interface(format!(
-                            "`{}` declared no length for its output `{name}`",
-                            self.peers.list[p].name
-                        ))
-                    })?
-                }
-                Producer::Coupler => {
-                    let m = case.multiplier.as_ref().expect("multiplier field");
-                    let uf = self
-                        .fields
-                        .iter()
-                        .position(|x| x.name == m.fluid_velocity)
-                        .expect("validated");
-                    let uf_p = match self.fields[uf].producer {
-                        Producer::Participant(p) => p,
-                        Producer::Coupler => unreachable!(),
-                    };
-                    let l = declared[uf_p]
-                        .get(&m.fluid_velocity)
-                        .copied()
-                        .flatten()
-                        .unwrap_or(0);
-                    if l % m.dim != 0 {
-                        return Err(CouplerError::Interface(format!(
-                            "`{}` has {l} values, not a multiple of dim = {}",
-                            m.fluid_velocity, m.dim
-                        )));
-                    }
-                    l / m.dim
-                }
-            };
             for &c in &self.fields[f].consumers {
-                if let Some(Some(l)) = declared[c].get(&name)
+                if let Some((Some(l), _)) = declared[c].get(&name)
                     && *l != len
                 {
                     return Err(CouplerError::Interface(format!(
@@ -150,6 +201,16 @@ impl Engine<'_> {
         }
         if let Some(m) = &case.multiplier {
             let lf = fields::index(&self.fields, &m.fluid_velocity).map(|f| self.fields[f].len);
+            if let Some(w) = &m.weight {
+                let lw = fields::index(&self.fields, w).map(|f| self.fields[f].len);
+                let lm = fields::index(&self.fields, &m.field).map(|f| self.fields[f].len);
+                if lw != lm {
+                    return Err(CouplerError::Interface(format!(
+                        "multiplier: `{w}` has {lw:?} values, the multiplier `{}` {lm:?}",
+                        m.field
+                    )));
+                }
+            }
             for other in [Some(&m.structure_velocity), m.normal.as_ref()]
                 .into_iter()
                 .flatten()

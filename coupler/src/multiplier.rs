@@ -2,7 +2,8 @@
 //! multiplier λ, held fixed through the window's coupling iterations, is updated
 //! semi-implicitly from the converged interface velocities by [`timeint::multiplier`]
 //! (λⁿ⁺¹ = (λⁿ + β (u_f − u_s)ⁿ⁺ᵅᶠ·n)/(1 + r), the paper's eqs. 17–18), and its monitors
-//! (mean λ, largest normal mismatch, penalty dissipation) join the summary's series.
+//! (mean λ, over the area when the case names the points' weights; largest normal mismatch;
+//! penalty dissipation) join the summary's series.
 
 use std::time::Instant;
 
@@ -38,10 +39,17 @@ impl Engine<'_> {
         .update(&mut lambda, &mismatch, info.dt);
         let (worst, diss) = (upd.max_mismatch, upd.dissipation);
         self.dissipation += diss;
-        let mean = if lambda.is_empty() {
-            0.0
-        } else {
-            lambda.iter().sum::<f64>() / lambda.len() as f64
+        let weight = m
+            .weight
+            .as_ref()
+            .and_then(|w| fields::index(&self.fields, w))
+            .map(|w| self.fields[w].value.as_slice());
+        let mean = match weight {
+            Some(w) if w.len() == lambda.len() && w.iter().sum::<f64>() > 0.0 => {
+                lambda.iter().zip(w).map(|(l, w)| l * w).sum::<f64>() / w.iter().sum::<f64>()
+            }
+            _ if lambda.is_empty() => 0.0,
+            _ => lambda.iter().sum::<f64>() / lambda.len() as f64,
         };
         self.fields[mf].value = lambda;
         let Field { raw, value, .. } = &mut self.fields[mf];

@@ -5,7 +5,8 @@
 //! name = "fluid"
 //! role = "fluid"
 //! reads = ["inlet_pressure"]             # fields named by `input` of a pressure boundary
-//! writes = ["outlet_flow_rate"]          # <face>_flow_rate, <face>_pressure, qp_fluid_velocity
+//! writes = ["outlet_flow_rate"]          # <face>_flow_rate, <face>_pressure, qp_fluid_velocity,
+//!                                        # qp_force
 //! [participant.params]
 //! density = 1.0                          # g/cm³
 //! viscosity = 0.03                       # g/(cm s)
@@ -36,7 +37,6 @@
 //! # kind = "windkessel": rp, c, rd, pd (dyn/cm², dyn s/cm⁵, cm⁵/dyn)
 //! # kind = "velocity": value = [ux, uy, uz] (cm/s)
 //! # [participant.params.immersed]        # a shell immersed as points
-//! # points = 2048                        # how many the shell sends
 //! # beta_nor = 2000.0                    # g/(cm² s)
 //! # beta_tan = 200.0
 //! # multiplier = "lambda"                # the coupler's λ field (optional)
@@ -60,7 +60,11 @@
 //! multiplier field. Outputs at n + αf (blended between the accepted state and the step's):
 //! `<face>_flow_rate` (outward, cm³/s) and
 //! `<face>_pressure` (the pressure applied there, dyn/cm²) of every traction face, and
-//! `qp_fluid_velocity` (3 per immersed point). Results: `fluid.h5`/`fluid.xdmf` with velocity
+//! `qp_fluid_velocity` and `qp_force` (3 per immersed point: the fluid's velocity, and the
+//! fluid's part G = w (C u + λ n) of the force F = G − w C u_s it exerts on a shell point
+//! moving at u_s, C = β_TAN I + (β_NOR − β_TAN) n nᵀ: F is the reaction of the immersed terms
+//! in its own residual, and the shell takes −w C u_s implicitly; their lengths follow
+//! `qp_weight`, i.e. the shell's quadrature points). Results: `fluid.h5`/`fluid.xdmf` with velocity
 //! and pressure; with `wss`, `fluid_wss.h5`/`.xdmf` (the wall shear stress vector and its
 //! magnitude on those faces, dyn/cm²); per plane `fluid_plane_<name>.h5`/`.xdmf` (velocity on
 //! the grid points inside the lumen). Per accepted step the run's history gains the probes'
@@ -165,6 +169,13 @@ fn lumen() -> String {
 pub const WALL_INPUTS: [&str; 3] = ["lumen_reference", "lumen_displacement", "lumen_velocity"];
 /// The consistent force of the fluid on the wall nodes (dyn, 3 per node, the solid's order).
 pub const WALL_FORCE: &str = "lumen_force";
+
+/// The immersed shell's fields the fluid reads (3, 3, 3 and 1 per shell quadrature point, at
+/// n + αf), besides the multiplier.
+pub const IMMERSED_INPUTS: [&str; 4] = ["qp_position", "qp_velocity", "qp_normal", "qp_weight"];
+/// What the fluid writes at those points (3 each): its velocity, and its part G of the force it
+/// exerts on the shell there (dyn; [`crate::solver::FluidSolver::immersed_force_of`]).
+pub const IMMERSED_OUTPUTS: [&str; 2] = ["qp_fluid_velocity", "qp_force"];
 
 /// The moving wall's state.
 struct Wall {
@@ -377,8 +388,6 @@ pub struct BoundarySpec {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImmersedSpec {
-    /// Number of points the shell sends.
-    pub points: usize,
     /// β_NOR.
     pub beta_nor: f64,
     /// β_TAN.
@@ -618,7 +627,29 @@ impl FluidParticipant {
                 }
             }
         }
-        let np = self.params.immersed.as_ref().map_or(0, |i| i.points);
+        let immersed = self.params.immersed.is_some();
+        if immersed {
+            for f in IMMERSED_INPUTS {
+                if !cfg.inputs.iter().any(|i| i == f) {
+                    return Err(format!(
+                        "fluid: with `immersed` it reads `{f}` (add it to `reads`)"
+                    )
+                    .into());
+                }
+            }
+            if let Some(m) = self
+                .params
+                .immersed
+                .as_ref()
+                .and_then(|i| i.multiplier.as_ref())
+                && !cfg.inputs.iter().any(|i| i == m)
+            {
+                return Err(format!(
+                    "fluid: `immersed.multiplier` names `{m}`, which it does not read (add it to `reads`)"
+                )
+                .into());
+            }
+        }
         self.wall = match &self.params.wall {
             Some(w) => {
                 s.check_boundary("wall.face", &w.face)?;
@@ -659,10 +690,17 @@ impl FluidParticipant {
             } else if WALL_INPUTS.contains(&name.as_str()) && nw > 0 {
                 3 * nw
             } else {
+                // The shell's quadrature points decide these lengths; `solve` checks that
+                // they agree with one another.
                 match (name.as_str(), &self.params.immersed) {
-                    ("qp_position" | "qp_velocity" | "qp_normal", Some(_)) => 3 * np,
-                    ("qp_weight", Some(_)) => np,
-                    (m, Some(i)) if i.multiplier.as_deref() == Some(m) => np,
+                    ("qp_position" | "qp_velocity" | "qp_normal" | "qp_weight", Some(_)) => {
+                        decl.push(FieldDecl::any(name.clone()));
+                        continue;
+                    }
+                    (m, Some(i)) if i.multiplier.as_deref() == Some(m) => {
+                        decl.push(FieldDecl::any(name.clone()));
+                        continue;
+                    }
                     (other, _) => {
                         return Err(format!(
                             "fluid: input `{other}` is not one it reads (the `input` of a pressure boundary; \
@@ -673,10 +711,7 @@ impl FluidParticipant {
                     }
                 }
             };
-            decl.push(FieldDecl {
-                name: name.clone(),
-                len: Some(len),
-            });
+            decl.push(FieldDecl::fixed(name.clone(), len));
         }
         for name in &cfg.outputs {
             let face_field = self
@@ -685,21 +720,19 @@ impl FluidParticipant {
                 .any(|f| *name == format!("{f}_flow_rate") || *name == format!("{f}_pressure"));
             let len = if face_field {
                 1
-            } else if name == "qp_fluid_velocity" && np > 0 {
-                3 * np
+            } else if IMMERSED_OUTPUTS.contains(&name.as_str()) && immersed {
+                decl.push(FieldDecl::follows(name.clone(), "qp_weight", 3));
+                continue;
             } else if name == WALL_FORCE && nw > 0 {
                 3 * nw
             } else {
                 return Err(format!(
-                    "fluid: output `{name}` is not one it writes (<face>_flow_rate and <face>_pressure of the traction faces {:?}; qp_fluid_velocity with `immersed`)",
+                    "fluid: output `{name}` is not one it writes (<face>_flow_rate and <face>_pressure of the traction faces {:?}; qp_fluid_velocity and qp_force with `immersed`)",
                     self.traction_faces
                 )
                 .into());
             };
-            decl.push(FieldDecl {
-                name: name.clone(),
-                len: Some(len),
-            });
+            decl.push(FieldDecl::fixed(name.clone(), len));
         }
         for (k, face) in self.params.wss.iter().enumerate() {
             s.check_boundary(&format!("wss[{k}]"), face)?;
@@ -754,8 +787,14 @@ impl FluidParticipant {
                 .collect(),
             None => s.state().to_vec(),
         };
-        let vel = if (0..outputs.len()).any(|k| outputs.name(k) == "qp_fluid_velocity") {
+        let wants = |f: &str| (0..outputs.len()).any(|k| outputs.name(k) == f);
+        let vel = if wants("qp_fluid_velocity") {
             s.immersed_velocity_of(&up)
+        } else {
+            Vec::new()
+        };
+        let force = if wants("qp_force") {
+            s.immersed_force_of(&up)
         } else {
             Vec::new()
         };
@@ -774,11 +813,20 @@ impl FluidParticipant {
                 }
                 continue;
             }
-            if name == "qp_fluid_velocity" {
-                if vel.is_empty() {
-                    out.iter_mut().for_each(|v| *v = 0.0);
-                } else {
-                    for (o, v) in out.chunks_mut(3).zip(&vel) {
+            if IMMERSED_OUTPUTS.contains(&name.as_str()) {
+                let vals = if name == "qp_force" { &force } else { &vel };
+                // Zero before the first solve, when the fluid has not yet seen the points.
+                out.iter_mut().for_each(|v| *v = 0.0);
+                if !vals.is_empty() {
+                    if out.len() != 3 * vals.len() {
+                        return Err(format!(
+                            "fluid: output `{name}` has {} values for {} immersed points",
+                            out.len(),
+                            vals.len()
+                        )
+                        .into());
+                    }
+                    for (o, v) in out.chunks_mut(3).zip(vals) {
                         o.copy_from_slice(v);
                     }
                 }
@@ -979,15 +1027,28 @@ impl Subsolver for FluidParticipant {
         }
         let motion_seconds = t_motion.elapsed().as_secs_f64();
         if let Some(spec) = &self.params.immersed {
-            let vec3 = |v: &[f64]| v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();
+            let w = inputs.get("qp_weight")?.to_vec();
+            let np = w.len();
+            let vec3 = |f: &str| -> SolverResult<Vec<[f64; 3]>> {
+                let v = inputs.get(f)?;
+                if v.len() != 3 * np {
+                    return Err(format!(
+                        "fluid at step {}: `{f}` has {} values, not 3 per point of `qp_weight` ({np})",
+                        step.step,
+                        v.len()
+                    )
+                    .into());
+                }
+                Ok(v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+            };
             let pts = Immersed {
-                x: vec3(inputs.get("qp_position")?),
-                u: vec3(inputs.get("qp_velocity")?),
-                n: vec3(inputs.get("qp_normal")?),
-                w: inputs.get("qp_weight")?.to_vec(),
+                x: vec3("qp_position")?,
+                u: vec3("qp_velocity")?,
+                n: vec3("qp_normal")?,
+                w,
                 lambda: match &spec.multiplier {
                     Some(m) => inputs.get(m)?.to_vec(),
-                    None => vec![0.0; spec.points],
+                    None => vec![0.0; np],
                 },
                 beta_nor: spec.beta_nor,
                 beta_tan: spec.beta_tan,

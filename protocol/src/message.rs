@@ -75,8 +75,42 @@ pub enum TimeLevel {
 pub struct FieldDecl {
     /// Name of the field, as the case file names it.
     pub name: String,
-    /// Number of f64 values; `None` for an input whose length the producer decides.
+    /// Number of f64 values; `None` for an input whose length the producer decides, or for an
+    /// output whose length [`follows`](Self::follows) an input's.
     pub len: Option<usize>,
+    /// An output whose length follows one of the same participant's inputs: `(input, k)`, k
+    /// values per value of that input (the fluid's `qp_force`: 3 per value of `qp_weight`, so
+    /// the shell's quadrature points decide it and no case counts them).
+    pub follows: Option<(String, usize)>,
+}
+
+impl FieldDecl {
+    /// A field of `len` values.
+    pub fn fixed(name: impl Into<String>, len: usize) -> Self {
+        Self {
+            name: name.into(),
+            len: Some(len),
+            follows: None,
+        }
+    }
+
+    /// An input of any length (its producer decides).
+    pub fn any(name: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            len: None,
+            follows: None,
+        }
+    }
+
+    /// An output of `k` values per value of the participant's input `input`.
+    pub fn follows(name: impl Into<String>, input: impl Into<String>, k: usize) -> Self {
+        Self {
+            name: name.into(),
+            len: None,
+            follows: Some((input.into(), k)),
+        }
+    }
 }
 
 /// A field channel as opened on a link.

@@ -22,10 +22,12 @@ impl Subsolver for Accumulator {
             FieldDecl {
                 name: "in".into(),
                 len: Some(1),
+                follows: None,
             },
             FieldDecl {
                 name: "out".into(),
                 len: Some(1),
+                follows: None,
             },
         ])
     }

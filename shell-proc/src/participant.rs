@@ -47,13 +47,17 @@
 //! pressure = { plate = 100.0 }         # follower, dyn/cm², per patch
 //! point = [{ patch = "plate", uv = [1.0, 1.0], force = [0.0, 0.0, -1.0] }]
 //! edge = [{ patch = "plate", edge = "u1", force = [0.0, 0.0, 0.4] }]   # dyn/cm
+//! [participant.params.immersed]        # qp_force from an immersed fluid: its penalties, with
+//! beta_nor = 4000.0                    # which the shell takes the force implicitly in its own
+//! beta_tan = 100.0                     # velocity (g/(cm² s), the fluid's `immersed` values)
 //! [[participant.params.monitor]]       # points whose displacement is reported every step
 //! name = "tip"
 //! patch = "plate"
 //! uv = [1.0, 0.5]
 //! ```
 //! Inputs: `pressure` (one value, dyn/cm², a follower pressure along a₁ × a₂ of every patch)
-//! and `qp_force` (3 per quadrature point, dyn: the immersed fluid's force). Outputs at n+αf,
+//! and `qp_force` (3 per quadrature point, dyn: a force, or with `immersed` the immersed fluid's
+//! part G of its force, to which the shell adds −w C u_s itself). Outputs at n+αf,
 //! per quadrature point in [`Shell::quadrature_points`] order: `qp_position`, `qp_velocity`,
 //! `qp_normal` (3 each), `qp_weight` (current area weight |a₁ × a₂| dξ, cm²). With `attach`
 //! regions also the input `attachment_displacement` (the wall's displacement at the penalty
@@ -79,7 +83,9 @@ use crate::ShellError;
 use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
-use crate::shell::{Constraint, Loads, NewtonParams, Patch, Shell, State, WallPenalty, predict};
+use crate::shell::{
+    Constraint, ImmersedPenalty, Loads, NewtonParams, Patch, Shell, State, WallPenalty, predict,
+};
 
 /// The participant's parameters.
 #[derive(Clone, Debug, Deserialize)]
@@ -139,6 +145,20 @@ pub struct Params {
     /// Newton iterations allowed per solve.
     #[serde(default = "thirty")]
     pub max_newton_iterations: usize,
+    /// The immersed fluid's penalties: `qp_force` is then the fluid's part G = w (C u_f + λ n)
+    /// of its force, and the shell takes the rest, −w C u_s, implicitly in its own velocity
+    /// ([`crate::shell::ImmersedPenalty`]). The same values as the fluid's `immersed`.
+    pub immersed: Option<ImmersedSpec>,
+}
+
+/// The immersed fluid's penalties as the shell takes them.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImmersedSpec {
+    /// β_NOR, g/(cm² s).
+    pub beta_nor: f64,
+    /// β_TAN, g/(cm² s).
+    pub beta_tan: f64,
 }
 
 fn one() -> f64 {
@@ -610,6 +630,25 @@ impl ShellParticipant {
         let (shell, monitors) = build_shell(&self.params, Path::new(&cfg.case_dir))?;
         let nq = shell.num_quadrature_points();
         let na = shell.wall_points().len();
+        if let Some(im) = self.params.immersed {
+            if !(im.beta_nor.is_finite()
+                && im.beta_tan.is_finite()
+                && im.beta_nor >= 0.0
+                && im.beta_tan >= 0.0)
+            {
+                return Err(format!(
+                    "shell: `immersed`: penalties must be finite and ≥ 0, got beta_nor {} and beta_tan {}",
+                    im.beta_nor, im.beta_tan
+                )
+                .into());
+            }
+            if !cfg.inputs.iter().any(|i| i == "qp_force") {
+                return Err(
+                    "shell: `immersed` corrects the fluid's `qp_force`, which it does not read (add it to `reads`)"
+                        .into(),
+                );
+            }
+        }
         let mut decl = Vec::new();
         for name in &cfg.inputs {
             let len = match name.as_str() {
@@ -626,6 +665,7 @@ impl ShellParticipant {
             decl.push(FieldDecl {
                 name: name.clone(),
                 len: Some(len),
+                follows: None,
             });
         }
         for name in &cfg.outputs {
@@ -643,6 +683,7 @@ impl ShellParticipant {
             decl.push(FieldDecl {
                 name: name.clone(),
                 len: Some(len),
+                follows: None,
             });
         }
         self.state = State::zeros(3 * shell.num_nodes());
@@ -796,6 +837,10 @@ impl Subsolver for ShellParticipant {
         }
         if let Ok(f) = inputs.get("qp_force") {
             loads.qp_forces = Some(f.to_vec());
+            loads.immersed_penalty = self.params.immersed.map(|i| ImmersedPenalty {
+                beta_nor: i.beta_nor,
+                beta_tan: i.beta_tan,
+            });
         }
         if let Ok(w) = inputs.get("attachment_displacement") {
             loads.wall = Some(w.to_vec());

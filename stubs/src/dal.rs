@@ -126,6 +126,7 @@ impl Subsolver for DalPart {
             .map(|n| FieldDecl {
                 name: n.clone(),
                 len: Some(1),
+                follows: None,
             })
             .collect())
     }

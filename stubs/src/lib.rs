@@ -133,10 +133,12 @@ pub fn one_input_one_output(
         FieldDecl {
             name: cfg.inputs[0].clone(),
             len: Some(lin),
+            follows: None,
         },
         FieldDecl {
             name: cfg.outputs[0].clone(),
             len: Some(lout),
+            follows: None,
         },
     ])
 }

@@ -170,12 +170,14 @@ impl Subsolver for Prescribed {
             .map(|n| FieldDecl {
                 name: n.clone(),
                 len: None,
+                follows: None,
             })
             .collect();
         for n in &cfg.outputs {
             d.push(FieldDecl {
                 name: n.clone(),
                 len: Some(self.p.outputs[n].len),
+                follows: None,
             });
         }
         Ok(d)

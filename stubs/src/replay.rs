@@ -107,12 +107,14 @@ impl Subsolver for Replay {
             .map(|n| FieldDecl {
                 name: n.clone(),
                 len: None,
+                follows: None,
             })
             .collect();
         for (n, t) in cfg.outputs.iter().zip(&self.tracks) {
             d.push(FieldDecl {
                 name: n.clone(),
                 len: Some(t.len),
+                follows: None,
             });
         }
         Ok(d)

@@ -180,6 +180,39 @@ impl FluidSolver {
             .collect()
     }
 
+    /// The fluid's part of the force it exerts on the shell at each immersed point for the
+    /// coefficients `up` (dyn; zero at points outside the mesh): the force on a shell point
+    /// moving at u_s is
+    ///
+    /// F = w_k [β_NOR ((u − u_s)·n) n + β_TAN ((u − u_s) − ((u − u_s)·n) n) + λ n] = G − w C u_s,
+    /// G = w_k (C u + λ n), C = β_TAN I + (β_NOR − β_TAN) n nᵀ,
+    ///
+    /// the reaction of the immersed terms the fluid's residual gains (see [`Immersed`]; by the
+    /// partition of unity Σ_A N_A = 1 those terms sum, per component, to Σ_k F_k). This returns
+    /// G, which does not depend on the shell's velocity: the shell adds −w C u_s implicitly in
+    /// its own velocity, so its response is a function of G alone.
+    pub fn immersed_force_of(&self, up: &[f64]) -> Vec<[f64; 3]> {
+        let Some((pts, rows, _, _)) = &self.immersed else {
+            return Vec::new();
+        };
+        rows.iter()
+            .enumerate()
+            .map(|(k, r)| match r {
+                Some(r) => {
+                    let uf: [f64; 3] = std::array::from_fn(|c| r.interpolate(up, 4, c));
+                    let (n, w) = (pts.n[k], pts.w[k]);
+                    let un = uf[0] * n[0] + uf[1] * n[1] + uf[2] * n[2];
+                    std::array::from_fn(|i| {
+                        w * (pts.beta_nor * un * n[i]
+                            + pts.beta_tan * (uf[i] - un * n[i])
+                            + pts.lambda[k] * n[i])
+                    })
+                }
+                None => [0.0; 3],
+            })
+            .collect()
+    }
+
     /// The immersed surface's terms (see [`Immersed`]): per element (its points share the
     /// element's control points) the points' terms summed in parallel, then one scatter per
     /// element.
@@ -222,20 +255,10 @@ impl FluidSolver {
                         let n = pts.n[k];
                         let w = pts.w[k];
                         let uf: [f64; 3] = std::array::from_fn(|c| row.interpolate(&lv.up, 4, c));
-                        let du = [
-                            uf[0] - pts.u[k][0],
-                            uf[1] - pts.u[k][1],
-                            uf[2] - pts.u[k][2],
-                        ];
-                        let dn = du[0] * n[0] + du[1] * n[1] + du[2] * n[2];
-                        let f: [f64; 3] = std::array::from_fn(|i| {
-                            pts.beta_nor * dn * n[i]
-                                + pts.beta_tan * (du[i] - dn * n[i])
-                                + pts.lambda[k] * n[i]
-                        });
+                        let f = immersed_point_force(pts, k, uf);
                         for (a, &na) in row.values.iter().enumerate() {
                             for i in 0..3 {
-                                fe[4 * a + i] += w * na * f[i];
+                                fe[4 * a + i] += na * f[i];
                             }
                         }
                         if want_k {
@@ -304,4 +327,17 @@ impl FluidSolver {
             );
         }
     }
+}
+
+/// w_k [β_NOR ((u_f − u_s)·n) n + β_TAN (u_f − u_s)_t + λ_k n] at point k for the fluid velocity
+/// `uf` there: the immersed term of the fluid's residual and, with the opposite sign, the
+/// shell's load.
+fn immersed_point_force(pts: &Immersed, k: usize, uf: [f64; 3]) -> [f64; 3] {
+    let n = pts.n[k];
+    let du: [f64; 3] = std::array::from_fn(|c| uf[c] - pts.u[k][c]);
+    let dn = du[0] * n[0] + du[1] * n[1] + du[2] * n[2];
+    std::array::from_fn(|i| {
+        pts.w[k]
+            * (pts.beta_nor * dn * n[i] + pts.beta_tan * (du[i] - dn * n[i]) + pts.lambda[k] * n[i])
+    })
 }

@@ -148,6 +148,79 @@ fn immersed_tangent_matches_finite_differences() {
     );
 }
 
+/// The force the fluid writes for the shell (`immersed_force_of`: G, with F = G − w C u_s on
+/// a shell point moving at u_s) is the reaction of the immersed terms in its residual: by the
+/// partition of unity the terms' sum over the control points, per velocity component, equals
+/// the sum of the point forces F (the momentum the two sides exchange balances), and each F is
+/// w (β_N (Δu·n) n + β_T Δu_t + λ n).
+#[test]
+fn the_force_on_the_shell_balances_the_immersed_terms_of_the_fluid() {
+    let stab = Stabilization {
+        s_shell: 1.0,
+        ..Stabilization::default()
+    };
+    let mut s = FluidSolver::new(pipe(0.5, 1.0, 2, 2), Fluid::BLOOD, stab).unwrap();
+    let mut pts = crate::verify::disk_points(0.4, 0.45, 3, 8, [0.05, -0.02, 0.1]);
+    for (k, ((n, l), u)) in pts
+        .n
+        .iter_mut()
+        .zip(&mut pts.lambda)
+        .zip(&mut pts.u)
+        .enumerate()
+    {
+        let t = k as f64;
+        let v = [0.4 * (0.7 * t).sin(), 0.3 * (1.3 * t).cos(), 1.0];
+        let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        *n = v.map(|c| c / norm);
+        *l = 5.0 * (0.9 * t).sin();
+        *u = [0.2 * t.cos(), -0.1, 0.3 * (0.5 * t).sin()];
+    }
+    let nd = s.num_dofs();
+    let up: Vec<f64> = (0..nd).map(|k| 0.3 * (0.37 * k as f64).sin()).collect();
+    let lv = Levels::steady(up.clone());
+    let mut r0 = vec![0.0; nd];
+    s.residual(&lv, None, &mut r0).unwrap();
+    let np = pts.x.len();
+    let (beta_n, beta_t) = (pts.beta_nor, pts.beta_tan);
+    assert!(beta_n > beta_t && beta_t > 0.0);
+    assert_eq!(s.set_immersed(pts.clone(), false).unwrap(), 0);
+    let mut r1 = vec![0.0; nd];
+    s.residual(&lv, None, &mut r1).unwrap();
+    let f = s.immersed_force_of(&up);
+    assert_eq!(f.len(), np);
+    let uf = s.immersed_velocity_of(&up);
+    let mut total = [0.0; 3];
+    let mut scale = 0.0f64;
+    for k in 0..np {
+        let n = pts.n[k];
+        let du: [f64; 3] = std::array::from_fn(|c| uf[k][c] - pts.u[k][c]);
+        let dn: f64 = (0..3).map(|c| du[c] * n[c]).sum();
+        let us = pts.u[k];
+        let usn: f64 = (0..3).map(|c| us[c] * n[c]).sum();
+        for c in 0..3 {
+            let expect = pts.w[k]
+                * (beta_n * dn * n[c] + beta_t * (du[c] - dn * n[c]) + pts.lambda[k] * n[c]);
+            // F = G − w C u_s.
+            let fc = f[k][c] - pts.w[k] * (beta_t * us[c] + (beta_n - beta_t) * usn * n[c]);
+            assert!(
+                (fc - expect).abs() <= 1e-12 * expect.abs().max(1e-3),
+                "point {k} component {c}: {fc} against {expect}"
+            );
+            total[c] += fc;
+            scale = scale.max(fc.abs());
+        }
+    }
+    for c in 0..3 {
+        let terms: f64 = (0..nd / 4).map(|a| r1[4 * a + c] - r0[4 * a + c]).sum();
+        assert!(
+            (terms - total[c]).abs() <= 1e-10 * scale * np as f64,
+            "component {c}: the fluid's immersed terms sum to {terms}, the shell's forces to {}",
+            total[c]
+        );
+    }
+    assert!(scale > 1e-3, "the forces are not trivial: {scale}");
+}
+
 /// A coupling iteration's warm start: a step started from the solution of the same step under
 /// slightly different data (the previous iteration's) reaches the cold step's solution under
 /// the new data to the cold step's accuracy in fewer Newton iterations, from the accepted

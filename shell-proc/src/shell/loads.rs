@@ -60,6 +60,10 @@ pub struct Loads {
     /// Forces at the quadrature points (3 per point, dyn, in [`Shell::quadrature_points`]
     /// order): how the immersed fluid acts.
     pub qp_forces: Option<Vec<f64>>,
+    /// With `qp_forces` the immersed fluid's part G of its force: the shell subtracts
+    /// w C u_s in its own velocity in a dynamic step (see
+    /// [`ImmersedPenalty`](super::ImmersedPenalty)).
+    pub immersed_penalty: Option<super::ImmersedPenalty>,
 }
 
 impl Shell {

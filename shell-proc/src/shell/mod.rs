@@ -37,6 +37,7 @@ use crate::kinematics::{Reference, Section, V3, cross, energy_derivatives};
 
 mod contact_terms;
 mod element;
+mod immersed;
 mod loads;
 mod penalty;
 mod post;
@@ -48,6 +49,7 @@ use contact_terms::scatter_map;
 use element::{geometric_q, skew_pos};
 use loads::edge_load_vector;
 
+pub use immersed::ImmersedPenalty;
 pub use loads::{EdgeLoad, EdgeMoment, Loads, PointLoad};
 pub use penalty::WallPenalty;
 pub use solve::{NewtonInfo, NewtonParams};

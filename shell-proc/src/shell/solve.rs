@@ -137,6 +137,9 @@ impl NonlinearSystem for ShellSystem<'_, '_> {
                     *kv = kf * *kv + cm * m;
                 }
             }
+            if let Some(p) = &self.loads.immersed_penalty {
+                s.add_immersed_penalty(p, &u_eval, vf, tangent.then_some(t.velocity), r);
+            }
         }
         self.seconds.0 += t0.elapsed().as_secs_f64();
         Ok(0.0)

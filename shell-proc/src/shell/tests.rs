@@ -380,3 +380,147 @@ fn point_evaluation_on_knots_is_the_surfaces() {
     }
     assert!(worst < 1e-12, "{worst:e}");
 }
+
+/// A free plate dragged by a uniform fluid velocity U through the immersed penalty: the block
+/// iteration (the "fluid" force F = w β_N ((U − ũ)·n) n for the last velocity ũ the shell gave,
+/// then the shell's step) for `steps` steps of `dt`. Returns (the plate's velocity at each
+/// t_{n+1}, the block passes of each step), or `None` if a step's passes did not converge in 30.
+fn dragged_plate(
+    beta: f64,
+    dt: f64,
+    steps: usize,
+    implicit: bool,
+) -> Option<(Vec<f64>, Vec<usize>)> {
+    let s = NurbsSurface::tensor(&segment(1.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap();
+    let s = refine(s, 3, 3, 3);
+    let h = 0.0386;
+    let mut shell = Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(Material::st_venant_kirchhoff(1e6, 0.3).unwrap(), h, 1),
+        1.0,
+        0.0,
+        &[],
+    )
+    .unwrap();
+    let alpha = GenAlpha::from_rho_inf(0.5);
+    let u_fluid = 10.0;
+    let n_nodes = shell.num_nodes();
+    let mut state = State::zeros(3 * n_nodes);
+    let (normals, weights) = shell.quadrature_normals(&state.u);
+    let mut sent = shell.quadrature_values(&state.v);
+    // The consistent start: the acceleration in equilibrium with the drag at rest.
+    let drag: Vec<f64> = (0..sent.len())
+        .flat_map(|q| normals[q].map(|nc| weights[q] * beta * normals[q][2] * u_fluid * nc))
+        .collect();
+    let start = Loads {
+        qp_forces: Some(drag),
+        ..Loads::default()
+    };
+    state.a = shell
+        .initial_acceleration(&state.u, &state.v, &start)
+        .unwrap();
+    let (mut history, mut passes) = (Vec::new(), Vec::new());
+    for _ in 0..steps {
+        let mut converged = None;
+        for pass in 1..=30 {
+            // The fluid's part G = w β (U·n) n (β_N = β_T = β, λ = 0); as a dead load, the
+            // whole force at the velocity the shell last gave.
+            let forces: Vec<f64> = (0..sent.len())
+                .flat_map(|q| {
+                    let n = normals[q];
+                    let seen = if implicit {
+                        0.0
+                    } else {
+                        (0..3).map(|c| n[c] * sent[q][c]).sum::<f64>()
+                    };
+                    n.map(|nc| weights[q] * beta * (n[2] * u_fluid - seen) * nc)
+                })
+                .collect();
+            let loads = Loads {
+                qp_forces: Some(forces),
+                immersed_penalty: implicit.then_some(ImmersedPenalty {
+                    beta_nor: beta,
+                    beta_tan: beta,
+                }),
+                ..Loads::default()
+            };
+            let mut next = predict(&state, dt, alpha);
+            shell
+                .step(
+                    &state,
+                    &mut next,
+                    dt,
+                    alpha,
+                    &loads,
+                    &NewtonParams::default(),
+                )
+                .ok()?;
+            let vf: Vec<f64> = (0..state.v.len())
+                .map(|i| state.v[i] + alpha.alpha_f * (next.v[i] - state.v[i]))
+                .collect();
+            let new = shell.quadrature_values(&vf);
+            let change = new
+                .iter()
+                .zip(&sent)
+                .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>())
+                .sum::<f64>()
+                .sqrt();
+            sent = new;
+            if !change.is_finite() || change > 1e6 * u_fluid {
+                return None;
+            }
+            if change <= 1e-10 * u_fluid * (sent.len() as f64).sqrt() {
+                converged = Some((pass, next));
+                break;
+            }
+        }
+        let (pass, next) = converged?;
+        passes.push(pass);
+        state = next;
+        history.push(state.v[2]);
+    }
+    Some((history, passes))
+}
+
+/// The shell's implicit part of the fluid's force, −w C u_s ([`ImmersedPenalty`]): a free plate
+/// (ρh = 0.0386 g/cm²) dragged by a uniform flow follows ρh v' = β (U − v),
+/// v = U (1 − e^{−t/τ}), τ = ρh/β. At τ = 10 Δt the block iteration converges in 2 passes (the
+/// shell's response depends on G alone: the second pass only confirms), the velocity is the
+/// exponential's to second order in Δt; at the paper's β = 4000 (Δt = 1e-4 s, 10 Δt/τ) it still
+/// takes 2 passes, where the whole force as a dead load at the last velocity diverges.
+#[test]
+fn the_implicit_penalty_converges_the_block_iteration_and_follows_the_drag_law() {
+    let rho_h = 0.0386;
+    let dt = 1e-4;
+    let beta = rho_h / (10.0 * dt);
+    let tau = rho_h / beta;
+    let error = |dt: f64| -> f64 {
+        let steps = (3e-3 / dt).round() as usize;
+        let (v, passes) = dragged_plate(beta, dt, steps, true).expect("converges");
+        assert!(passes.iter().all(|&p| p == 2), "{passes:?}");
+        v.iter()
+            .enumerate()
+            .map(|(k, v)| {
+                let t = (k + 1) as f64 * dt;
+                (v - 10.0 * (1.0 - (-t / tau).exp())).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let (e1, e2) = (error(dt), error(dt / 2.0));
+    eprintln!(
+        "drag law: max error {e1:.3e} at Δt, {e2:.3e} at Δt/2, ratio {:.2}",
+        e1 / e2
+    );
+    // Measured: 3.17e-3 and 7.94e-4 (of U = 10), ratio 3.99.
+    assert!(e1 < 6e-3 && e1 / e2 > 3.5, "{e1} {e2}");
+    // The paper's penalty: the dead load diverges, the implicit correction does not.
+    assert!(dragged_plate(4000.0, dt, 5, false).is_none());
+    let (v, passes) = dragged_plate(4000.0, dt, 20, true).expect("converges");
+    eprintln!("β 4000: passes {passes:?}, v {:.6e}", v.last().unwrap());
+    assert!(passes.iter().all(|&p| p <= 2), "{passes:?}");
+    assert!((v.last().unwrap() - 10.0).abs() < 1e-6, "{v:?}");
+}

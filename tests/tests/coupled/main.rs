@@ -5,6 +5,7 @@ mod artery;
 mod design;
 mod faults;
 mod fluid;
+mod immersed;
 mod in_process;
 mod shell;
 mod stubs_and_schemes;
