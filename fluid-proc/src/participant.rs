@@ -422,7 +422,9 @@ pub struct FluidParticipant {
     /// and reject).
     window_newton: usize,
     /// Seconds of the window so far in assembly, in linear solves and in the mesh motion.
-    window_seconds: [f64; 3],
+    window_seconds: [f64; 4],
+    /// Immersed points outside the fluid mesh at the last solve (with `allow_outside`).
+    outside: usize,
     /// Sub-steps the last solve took (0: whole).
     last_substeps: usize,
     /// The last coupling iteration's solution and its window's predictor residual, the next
@@ -453,7 +455,8 @@ impl FluidParticipant {
             wall: None,
             last_newton: 0,
             window_newton: 0,
-            window_seconds: [0.0; 3],
+            window_seconds: [0.0; 4],
+            outside: 0,
             last_substeps: 0,
             warm: None,
         })
@@ -1053,7 +1056,14 @@ impl Subsolver for FluidParticipant {
                 beta_nor: spec.beta_nor,
                 beta_tan: spec.beta_tan,
             };
-            s.set_immersed(pts, spec.allow_outside)?;
+            let t_locate = std::time::Instant::now();
+            self.outside = s.set_immersed(pts, spec.allow_outside).map_err(|e| {
+                format!(
+                    "fluid at step {} (t = {:.6e} s), coupling iteration {iteration}: {e}",
+                    step.step, step.t
+                )
+            })?;
+            self.window_seconds[3] += t_locate.elapsed().as_secs_f64();
         }
         let a = step.alpha;
         let newton = NewtonParams {
@@ -1134,13 +1144,25 @@ impl Subsolver for FluidParticipant {
             ("fluid_substeps", self.last_substeps as f64),
         ]
         .into_iter()
+        .chain(
+            self.params
+                .immersed
+                .is_some()
+                .then_some([
+                    ("fluid_locate_seconds", self.window_seconds[3]),
+                    ("immersed_outside", self.outside as f64),
+                ])
+                .into_iter()
+                .flatten(),
+        )
+        .into_iter()
         .map(|(name, value)| Quantity {
             name: name.into(),
             value,
         })
         .collect();
         self.window_newton = 0;
-        self.window_seconds = [0.0; 3];
+        self.window_seconds = [0.0; 4];
         q.append(&mut balance);
         for (k, face) in self.traction_faces.iter().enumerate() {
             q.push(Quantity {
@@ -1180,7 +1202,7 @@ impl Subsolver for FluidParticipant {
     fn reject(&mut self, _step: &StepInfo) -> SolverResult<()> {
         self.warm = None;
         self.window_newton = 0;
-        self.window_seconds = [0.0; 3];
+        self.window_seconds = [0.0; 4];
         let st = self.accepted.as_ref().expect("initialized");
         self.solver.as_mut().expect("initialized").restore(st)?;
         Ok(())

@@ -77,7 +77,13 @@ impl FluidSolver {
         let locator = self
             .locator
             .get_or_insert_with(|| Locator::new(&self.mesh, LocateParams::default()));
-        let mut loc = vec![Location::Outside; n];
+        // The last locations of the same points are the hints (a point that moved out of its
+        // element is located afresh).
+        let mut loc = if self.immersed_hints.len() == n {
+            std::mem::take(&mut self.immersed_hints)
+        } else {
+            vec![Location::Outside; n]
+        };
         locator.locate_all(&points.x, &mut loc);
         let mut rows = Vec::with_capacity(n);
         let mut outside = 0;
@@ -120,6 +126,7 @@ impl FluidSolver {
         }
         let groups = by_element.into_values().collect();
         self.immersed = Some((points, rows, cut, groups));
+        self.immersed_hints = loc;
         Ok(outside)
     }
 

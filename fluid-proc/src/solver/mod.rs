@@ -129,6 +129,9 @@ pub struct FluidSolver {
     locator: Option<Locator>,
     /// The immersed surface and the basis rows of its points.
     immersed: Option<ImmersedState>,
+    /// The immersed points' last locations: the hints of the next location (the points move
+    /// little between coupling iterations and steps); kept across mesh motion.
+    immersed_hints: Vec<Location>,
     /// Keep the ILU(0) factors across Newton iterations and steps while GMRES converges fast.
     reuse_preconditioner: bool,
     /// GMRES's failure with a fresh preconditioner falls back to sparse LU (small systems).
@@ -213,6 +216,7 @@ impl FluidSolver {
             factor: Factor::None,
             locator: None,
             immersed: None,
+            immersed_hints: Vec::new(),
             reuse_preconditioner: true,
             warm: None,
             direct_fallback: true,
