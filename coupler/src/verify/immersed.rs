@@ -1,0 +1,173 @@
+//! The immersed (fluid–shell) coupling with the dynamic augmented Lagrangian, as processes:
+//! a clamped disk sealing a pipe (`cases/immersed/sealed-disk.toml`), run with the coupling
+//! settings a user's run has, and the disk's shell alone under a uniform pressure
+//! (`cases/immersed/disk-alone.toml`).
+//!
+//! In the steady state no fluid passes and the disk carries the pressure jump across it, so
+//! the coupled disk must deflect as the shell alone does under that jump, the multiplier's
+//! area mean must be that jump (λ is the normal traction the constraint carries), and the
+//! normal velocity mismatch at the quadrature points must vanish. What leaks past the disk is
+//! the immersed method's mass error (the pressure stabilization's flux across the elements the
+//! disk cuts), which shrinks with the fluid mesh: it is guarded on the coarse mesh and, in the
+//! full check, reported on a finer one.
+
+use super::{Row, Setup, ok, series};
+use crate::case::Case;
+use crate::output::Summary;
+
+const CASE: &str = "immersed-sealed-disk";
+
+fn last(sum: &Summary, key: &str) -> Result<f64, String> {
+    series(sum, key)?
+        .last()
+        .copied()
+        .ok_or_else(|| format!("`{key}` is empty"))
+}
+
+/// `immersed-sealed-disk`: the disk on the case's mesh (2 × 8 fluid elements, about 30 s);
+/// the full check adds 3 × 16 (about 90 s).
+pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
+    let load = |name: &str| {
+        Case::load(&s.cases.join(format!("../immersed/{name}.toml"))).map_err(|e| e.to_string())
+    };
+    let disk = load("sealed-disk")?;
+    let alone = load("disk-alone")?;
+    let shell = alone
+        .participant
+        .first()
+        .ok_or("disk-alone has no participant")?;
+    let param = |k: &str| -> Result<f64, String> {
+        shell
+            .params
+            .get(k)
+            .and_then(|v| v.as_float())
+            .ok_or_else(|| format!("disk-alone: no `{k}`"))
+    };
+    let (e, nu, h) = (
+        param("youngs_modulus")?,
+        param("poisson_ratio")?,
+        param("thickness")?,
+    );
+    let (a, dp) = (0.5f64, 100.0);
+    let d = e * h * h * h / (12.0 * (1.0 - nu * nu));
+    let kirchhoff = dp * a.powi(4) / (64.0 * d);
+    let w100 = last(&ok(s.run(&alone, "disk-alone"))?, "disk.centre_uz")?;
+    let mut rows = vec![
+        Row::new(
+            CASE,
+            "shell alone, 100 dyn/cm²: centre deflection against Kirchhoff's Δp a⁴/(64 D), cm",
+            w100,
+            kirchhoff,
+            2e-3,
+        )
+        // Reached: 4.0e-4.
+        .guard(1.2e-3),
+    ];
+    // (mesh, the deflection's and λ's guards, the leak's limit): reached 1.9 % / 3.6 % / 6.7 %
+    // on 2 × 8, 0.09 % / 5.1 % / 4.9 % on 3 × 16. λ's area mean stays below the jump on the
+    // axis as the mesh is refined while the deflection converges to the jump's: the shortfall
+    // is in λ away from the centre, where the deflection is insensitive to the load (not yet
+    // explained).
+    let mut meshes = vec![([2, 8], 0.03, 0.055, 0.08)];
+    if !quick {
+        meshes.push(([3, 16], 0.03, 0.075, 0.06));
+    }
+    let mut leaks = Vec::new();
+    for (mesh, guard_w, guard_l, leak_limit) in meshes {
+        let mut case = disk.clone();
+        let fluid = case
+            .participant
+            .iter_mut()
+            .find(|p| p.name == "fluid")
+            .ok_or("sealed-disk has no `fluid`")?;
+        let m = fluid
+            .params
+            .get_mut("mesh")
+            .and_then(|m| m.as_table_mut())
+            .ok_or("sealed-disk: no fluid mesh")?;
+        m.insert(
+            "elements".into(),
+            toml::Value::Array(mesh.iter().map(|&n| toml::Value::Integer(n)).collect()),
+        );
+        let tag = format!("{} × {}", mesh[0], mesh[1]);
+        let sum = ok(s.run(&case, &format!("sealed-disk-{}x{}", mesh[0], mesh[1])))?;
+        let jump =
+            last(&sum, "fluid.upstream_pressure")? - last(&sum, "fluid.downstream_pressure")?;
+        let uz = last(&sum, "disk.centre_uz")?;
+        let lambda = last(&sum, "coupler.lambda_mean")?;
+        let leak = last(&sum, "fluid.outlet_flow_rate")?;
+        let mismatch = last(&sum, "coupler.normal_mismatch_max")?;
+        let mu = 10.0;
+        let length = 2.0;
+        let poiseuille = std::f64::consts::PI * a.powi(4) * dp / (8.0 * mu * length);
+        let locate: f64 = series(&sum, "fluid.fluid_locate_seconds")?.iter().sum();
+        let newton: f64 = series(&sum, "fluid.fluid_newton_per_window")?.iter().sum();
+        let assembly: f64 = series(&sum, "fluid.fluid_assembly_seconds")?
+            .iter()
+            .sum::<f64>()
+            + series(&sum, "fluid.fluid_linear_seconds")?
+                .iter()
+                .sum::<f64>();
+        leaks.push(leak / poiseuille);
+        rows.extend([
+            Row::new(
+                CASE,
+                format!(
+                    "{tag}: centre deflection against the shell alone's at the pressure jump \
+                     across the disk ({jump:.2} dyn/cm²), cm"
+                ),
+                uz,
+                w100 * jump / dp,
+                0.05,
+            )
+            .guard(guard_w),
+            Row::new(
+                CASE,
+                format!("{tag}: area mean of λ against the pressure jump, dyn/cm²"),
+                lambda,
+                jump,
+                0.1,
+            )
+            .guard(guard_l),
+            Row::at_most(
+                CASE,
+                format!("{tag}: largest normal velocity mismatch at the quadrature points, cm/s"),
+                mismatch,
+                1e-5,
+            ),
+            Row::at_most(
+                CASE,
+                format!(
+                    "{tag}: leak past the disk / the open pipe's Poiseuille flow at the same Δp \
+                     ({poiseuille:.4} cm³/s)"
+                ),
+                leak / poiseuille,
+                leak_limit,
+            ),
+            Row::at_most(
+                CASE,
+                format!("{tag}: block passes per step (IQN-ILS on the shell's qp_velocity)"),
+                sum.mean_iterations,
+                8.0,
+            ),
+            Row::reported(
+                CASE,
+                format!(
+                    "{tag}: locating the quadrature points, s per fluid Newton iteration \
+                     (against its assembly and solve)"
+                ),
+                locate / newton.max(1.0),
+                assembly / newton.max(1.0),
+            ),
+        ]);
+    }
+    if leaks.len() == 2 {
+        rows.push(Row::reported(
+            CASE,
+            "leak on 3 × 16 / on 2 × 8 (the mass error shrinks with the fluid mesh)",
+            leaks[1] / leaks[0],
+            1.0,
+        ));
+    }
+    Ok(rows)
+}
