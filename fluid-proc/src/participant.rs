@@ -1155,7 +1155,6 @@ impl Subsolver for FluidParticipant {
                 .into_iter()
                 .flatten(),
         )
-        .into_iter()
         .map(|(name, value)| Quantity {
             name: name.into(),
             value,
