@@ -9,14 +9,19 @@ use std::time::Instant;
 
 use protocol::message::StepInfo;
 
+use crate::CouplerError;
 use crate::fields::{self, Field};
 use crate::run::Engine;
 
 impl Engine<'_> {
     /// λⁿ⁺¹ = (λⁿ + β (u_f − u_s)·n)/(1 + r), and the monitors of the constraint.
-    pub(crate) fn update_multiplier(&mut self, info: &StepInfo) {
+    ///
+    /// # Errors
+    /// [`CouplerError::Diverged`] naming the step and the first constraint point whose λ is
+    /// not finite (the step is not accepted).
+    pub(crate) fn update_multiplier(&mut self, info: &StepInfo) -> Result<(), CouplerError> {
         let (Some(mf), Some(m)) = (self.multiplier, self.case.multiplier.as_ref()) else {
-            return;
+            return Ok(());
         };
         let t0 = Instant::now();
         let uf = fields::index(&self.fields, &m.fluid_velocity).expect("validated");
@@ -37,6 +42,20 @@ impl Engine<'_> {
             r: m.r,
         }
         .update(&mut lambda, &mismatch, info.dt);
+        if let Some(k) = lambda.iter().position(|l| !l.is_finite()) {
+            return Err(CouplerError::Diverged {
+                step: info.step,
+                iteration: 0,
+                detail: format!(
+                    "the multiplier `{}` is {} at constraint point {k} of {} (its velocity \
+                     mismatch there: {:e})",
+                    m.field,
+                    lambda[k],
+                    lambda.len(),
+                    mismatch.get(k).copied().unwrap_or(f64::NAN)
+                ),
+            });
+        }
         let (worst, diss) = (upd.max_mismatch, upd.dissipation);
         self.dissipation += diss;
         let weight = m
@@ -66,5 +85,6 @@ impl Engine<'_> {
             .or_default()
             .push(self.dissipation);
         self.summary.coupler.compute += t0.elapsed().as_secs_f64();
+        Ok(())
     }
 }

@@ -54,7 +54,7 @@ impl Engine<'_> {
             self.summary.unconverged_steps += 1;
             self.summary.unconverged.push(info.step);
         }
-        self.update_multiplier(info);
+        self.update_multiplier(info)?;
         self.accept(info)?;
         Ok(rec)
     }

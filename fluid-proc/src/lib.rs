@@ -16,6 +16,14 @@
 //!   linear elasticity factored once;
 //! - [`participant`]: the case parameters (mesh, boundaries, outlets, immersed points), the
 //!   fields, the results;
+//!
+//! The immersed shell (paper eqs. 13–16, Kamensky et al. 2015): at each shell quadrature point
+//! x_k (weight w_k, normal n_k, velocity u_s) the fluid's momentum residual gains
+//! Σ_k w_k N_A(x_k) [β_NOR ((u − u_s)·n) n + β_TAN (u − u_s)_t + λ_k n]: the augmented
+//! Lagrangian with the tangential multiplier eliminated into β_TAN and the normal multiplier λ
+//! held by the coupler for the step. The force on the shell is the reaction,
+//! F_k = G_k − w_k C_k u_s with G_k = w_k (C_k u + λ_k n_k), C = β_TAN I + (β_NOR − β_TAN) n nᵀ;
+//! the fluid writes G (`qp_force`) and the shell takes the rest implicitly.
 //! - [`waveform`]: a traction face's pressure as a table of time (the LV pressure);
 //! - [`sampling`]: cutting planes (velocity on a grid, flow rate through the section);
 //! - [`schafer_turek`]: the 3D-1Z cylinder benchmark's multipatch mesh and measurements;

@@ -971,9 +971,11 @@ impl Subsolver for FluidParticipant {
         outputs: &mut Outputs<'_, '_>,
     ) -> SolverResult<()> {
         for k in 0..inputs.len() {
-            if inputs.at(k).iter().any(|x| !x.is_finite()) {
+            if let Some(i) = inputs.at(k).iter().position(|x| !x.is_finite()) {
                 return Err(format!(
-                    "fluid: input {k} holds a non-finite value at step {}",
+                    "fluid: input `{}` holds {} at index {i} at step {}, coupling iteration {iteration}",
+                    inputs.name(k),
+                    inputs.at(k)[i],
                     step.step
                 )
                 .into());

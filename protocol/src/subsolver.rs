@@ -64,6 +64,10 @@ impl<'a> Inputs<'a> {
     pub fn at(&self, i: usize) -> &'a [f64] {
         self.data[i]
     }
+    /// The name of the `i`-th input.
+    pub fn name(&self, i: usize) -> &str {
+        &self.names[i]
+    }
     /// The input called `name`.
     ///
     /// # Errors

@@ -13,7 +13,9 @@
 //!   resultants, and the energy density's gradient and Hessian in the point's tangents and
 //!   second derivatives (the weak form is written out there);
 //! - [`contact`]: penalty contact between leaflets and the coaptation area;
-//! - [`shell`]: patches, degrees of freedom, boundary conditions, loads, assembly, Newton;
+//! - [`shell`]: patches, degrees of freedom, boundary conditions, loads, assembly, Newton; the
+//!   immersed fluid's force F = G − w C u_s at the quadrature points, G given (`qp_force`) and
+//!   −w C u_s taken implicitly in the shell's velocity (`shell::ImmersedPenalty`);
 //! - [`participant`]: the case parameters, the fields, the results (kind `solver`);
 //! - [`verify`]: the verification checks (`shell-proc verify`, `valsalva verify shell-*`).
 #![deny(missing_docs)]
