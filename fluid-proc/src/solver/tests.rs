@@ -80,17 +80,14 @@ fn a_step_conserves_mass_at_n_plus_alpha_f() {
     }
 }
 
-/// The immersed terms' tangent (the two GEMMs per cut element) is the derivative of their
-/// residual: K v against central differences of R along v, for tilted normals and nonzero
-/// multipliers (with s_shell = 1 the volume terms do not depend on the surface, so the
-/// difference with and without it isolates the immersed part).
-#[test]
-fn immersed_tangent_matches_finite_differences() {
+/// A coarse pipe (s_shell = 1: the volume terms do not depend on the surface) and a disk of
+/// immersed points with tilted normals and nonzero multipliers.
+fn tilted_disk() -> (FluidSolver, Immersed) {
     let stab = Stabilization {
         s_shell: 1.0,
         ..Stabilization::default()
     };
-    let mut s = FluidSolver::new(pipe(0.5, 1.0, 2, 2), Fluid::BLOOD, stab).unwrap();
+    let s = FluidSolver::new(pipe(0.5, 1.0, 2, 2), Fluid::BLOOD, stab).unwrap();
     let mut pts = crate::verify::disk_points(0.4, 0.45, 3, 8, [0.05, -0.02, 0.1]);
     for (k, (n, l)) in pts.n.iter_mut().zip(&mut pts.lambda).enumerate() {
         let t = k as f64;
@@ -99,6 +96,16 @@ fn immersed_tangent_matches_finite_differences() {
         *n = v.map(|c| c / norm);
         *l = 5.0 * (0.9 * t).sin();
     }
+    (s, pts)
+}
+
+/// The immersed terms' tangent (the two GEMMs per cut element) is the derivative of their
+/// residual: K v against central differences of R along v, for tilted normals and nonzero
+/// multipliers (with s_shell = 1 the volume terms do not depend on the surface, so the
+/// difference with and without it isolates the immersed part).
+#[test]
+fn immersed_tangent_matches_finite_differences() {
+    let (mut s, pts) = tilted_disk();
     let nd = s.num_dofs();
     let up: Vec<f64> = (0..nd).map(|k| 0.3 * (0.37 * k as f64).sin()).collect();
     let v: Vec<f64> = (0..nd).map(|k| (1.1 * k as f64).cos()).collect();
@@ -155,24 +162,9 @@ fn immersed_tangent_matches_finite_differences() {
 /// w (β_N (Δu·n) n + β_T Δu_t + λ n).
 #[test]
 fn the_force_on_the_shell_balances_the_immersed_terms_of_the_fluid() {
-    let stab = Stabilization {
-        s_shell: 1.0,
-        ..Stabilization::default()
-    };
-    let mut s = FluidSolver::new(pipe(0.5, 1.0, 2, 2), Fluid::BLOOD, stab).unwrap();
-    let mut pts = crate::verify::disk_points(0.4, 0.45, 3, 8, [0.05, -0.02, 0.1]);
-    for (k, ((n, l), u)) in pts
-        .n
-        .iter_mut()
-        .zip(&mut pts.lambda)
-        .zip(&mut pts.u)
-        .enumerate()
-    {
+    let (mut s, mut pts) = tilted_disk();
+    for (k, u) in pts.u.iter_mut().enumerate() {
         let t = k as f64;
-        let v = [0.4 * (0.7 * t).sin(), 0.3 * (1.3 * t).cos(), 1.0];
-        let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        *n = v.map(|c| c / norm);
-        *l = 5.0 * (0.9 * t).sin();
         *u = [0.2 * t.cos(), -0.1, 0.3 * (0.5 * t).sin()];
     }
     let nd = s.num_dofs();
