@@ -1058,6 +1058,8 @@ impl Subsolver for FluidParticipant {
                 beta_nor: spec.beta_nor,
                 beta_tan: spec.beta_tan,
             };
+            // A window's later iterations keep its first iteration's cut elements.
+            s.hold_cut_elements(iteration > 1);
             let t_locate = std::time::Instant::now();
             self.outside = s.set_immersed(pts, spec.allow_outside).map_err(|e| {
                 format!(

@@ -124,10 +124,27 @@ impl FluidSolver {
                 by_element.entry((el.patch, el.span)).or_default().push(k);
             }
         }
+        let cut = match (&self.held_cut, self.hold_cut) {
+            (Some(held), true) => held.clone(),
+            _ => {
+                self.held_cut = Some(cut.clone());
+                cut
+            }
+        };
         let groups = by_element.into_values().collect();
         self.immersed = Some((points, rows, cut, groups));
         self.immersed_hints = loc;
         Ok(outside)
+    }
+
+    /// Holds the set of elements the immersed surface cuts (where τ_M is scaled by
+    /// `s_shell`) at the one of the last [`set_immersed`](Self::set_immersed) made without
+    /// holding: a coupling window's later iterations keep its first iteration's set, so that
+    /// the fluid's operator does not jump when a moving point crosses into another element
+    /// between iterations (a jump the accelerated block iteration sees as noise and stalls
+    /// on). Points keep their own, current elements for their terms.
+    pub fn hold_cut_elements(&mut self, hold: bool) {
+        self.hold_cut = hold;
     }
 
     /// Replaces the normal multipliers λ of the immersed points (the coupler's semi-implicit

@@ -132,6 +132,10 @@ pub struct FluidSolver {
     /// The immersed points' last locations: the hints of the next location (the points move
     /// little between coupling iterations and steps); kept across mesh motion.
     immersed_hints: Vec<Location>,
+    /// The elements the immersed surface cut at the window's first location, held through
+    /// the window's coupling iterations when `Some` (see [`FluidSolver::hold_cut_elements`]).
+    held_cut: Option<HashSet<(usize, [usize; 3])>>,
+    hold_cut: bool,
     /// Keep the ILU(0) factors across Newton iterations and steps while GMRES converges fast.
     reuse_preconditioner: bool,
     /// GMRES's failure with a fresh preconditioner falls back to sparse LU (small systems).
@@ -217,6 +221,8 @@ impl FluidSolver {
             locator: None,
             immersed: None,
             immersed_hints: Vec::new(),
+            held_cut: None,
+            hold_cut: false,
             reuse_preconditioner: true,
             warm: None,
             direct_fallback: true,

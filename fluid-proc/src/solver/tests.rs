@@ -279,3 +279,38 @@ fn a_warm_started_step_matches_the_cold_step_in_fewer_iterations() {
         .is_err()
     );
 }
+
+/// A window's later coupling iterations keep the elements its first iteration's points cut
+/// (where τ_M is scaled): moving the points into other elements changes their own rows but not
+/// the scaled set until the hold is released.
+#[test]
+fn held_cut_elements_stay_through_a_window() {
+    let (mut s, pts) = tilted_disk();
+    let cut_of = |s: &FluidSolver| s.immersed.as_ref().expect("set").2.clone();
+    s.set_immersed(pts.clone(), false).unwrap();
+    let first = cut_of(&s);
+    let mut moved = pts.clone();
+    for x in &mut moved.x {
+        x[2] += 0.5;
+    }
+    s.hold_cut_elements(true);
+    s.set_immersed(moved.clone(), false).unwrap();
+    assert_eq!(cut_of(&s), first, "held");
+    let rows_moved: Vec<_> = s.immersed.as_ref().unwrap().1.clone();
+    s.hold_cut_elements(false);
+    s.set_immersed(moved, false).unwrap();
+    let second = cut_of(&s);
+    assert_ne!(second, first, "the moved points cut other elements");
+    // The rows follow the points whether held or not (to round-off: the hints differ).
+    let rows = &s.immersed.as_ref().unwrap().1;
+    for (a, b) in rows.iter().zip(&rows_moved) {
+        let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+        assert!(a.nodes == b.nodes, "the rows follow the points");
+        assert!(
+            a.values
+                .iter()
+                .zip(&b.values)
+                .all(|(x, y)| (x - y).abs() < 1e-12)
+        );
+    }
+}
