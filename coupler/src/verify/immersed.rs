@@ -48,7 +48,33 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         param("poisson_ratio")?,
         param("thickness")?,
     );
-    let (a, dp) = (0.5f64, 100.0);
+    // The shell alone's pressure, which the coupled inlet ramps to.
+    let dp = shell
+        .params
+        .get("loads")
+        .and_then(|l| l.get("pressure"))
+        .and_then(|p| p.get("disk"))
+        .and_then(toml::Value::as_float)
+        .ok_or("disk-alone: no `loads.pressure.disk`")?;
+    // The pipe and the fluid, from the coupled case.
+    let fluid = disk
+        .participant
+        .iter()
+        .find(|p| p.name == "fluid")
+        .ok_or("sealed-disk has no `fluid`")?;
+    let fparam = |path: &[&str]| -> Result<f64, String> {
+        let mut v = fluid.params.get(path[0]);
+        for k in &path[1..] {
+            v = v.and_then(|t| t.get(*k));
+        }
+        v.and_then(toml::Value::as_float)
+            .ok_or_else(|| format!("sealed-disk: no fluid `{}`", path.join(".")))
+    };
+    let (a, length, mu) = (
+        fparam(&["mesh", "radius"])?,
+        fparam(&["mesh", "length"])?,
+        fparam(&["viscosity"])?,
+    );
     let d = e * h * h * h / (12.0 * (1.0 - nu * nu));
     let kirchhoff = dp * a.powi(4) / (64.0 * d);
     let w100 = last(&ok(s.run(&alone, "disk-alone"))?, "disk.centre_uz")?;
@@ -97,8 +123,6 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         let lambda = last(&sum, "coupler.lambda_mean")?;
         let leak = last(&sum, "fluid.outlet_flow_rate")?;
         let mismatch = last(&sum, "coupler.normal_mismatch_max")?;
-        let mu = 10.0;
-        let length = 2.0;
         let poiseuille = std::f64::consts::PI * a.powi(4) * dp / (8.0 * mu * length);
         let locate: f64 = series(&sum, "fluid.fluid_locate_seconds")?.iter().sum();
         let newton: f64 = series(&sum, "fluid.fluid_newton_per_window")?.iter().sum();

@@ -224,13 +224,8 @@ impl FluidSolver {
             .map(|(k, r)| match r {
                 Some(r) => {
                     let uf: [f64; 3] = std::array::from_fn(|c| r.interpolate(up, 4, c));
-                    let (n, w) = (pts.n[k], pts.w[k]);
-                    let un = uf[0] * n[0] + uf[1] * n[1] + uf[2] * n[2];
-                    std::array::from_fn(|i| {
-                        w * (pts.beta_nor * un * n[i]
-                            + pts.beta_tan * (uf[i] - un * n[i])
-                            + pts.lambda[k] * n[i])
-                    })
+                    // G is F at a shell point at rest.
+                    immersed_point_force(pts, k, uf, [0.0; 3])
                 }
                 None => [0.0; 3],
             })
@@ -279,7 +274,7 @@ impl FluidSolver {
                         let n = pts.n[k];
                         let w = pts.w[k];
                         let uf: [f64; 3] = std::array::from_fn(|c| row.interpolate(&lv.up, 4, c));
-                        let f = immersed_point_force(pts, k, uf);
+                        let f = immersed_point_force(pts, k, uf, pts.u[k]);
                         for (a, &na) in row.values.iter().enumerate() {
                             for i in 0..3 {
                                 fe[4 * a + i] += na * f[i];
@@ -354,11 +349,11 @@ impl FluidSolver {
 }
 
 /// w_k [β_NOR ((u_f − u_s)·n) n + β_TAN (u_f − u_s)_t + λ_k n] at point k for the fluid velocity
-/// `uf` there: the immersed term of the fluid's residual and, with the opposite sign, the
-/// shell's load.
-fn immersed_point_force(pts: &Immersed, k: usize, uf: [f64; 3]) -> [f64; 3] {
+/// `uf` and the shell velocity `us` there: with the point's own u_s the immersed term of the
+/// fluid's residual (the force on the shell), with u_s = 0 the fluid's part G of that force.
+fn immersed_point_force(pts: &Immersed, k: usize, uf: [f64; 3], us: [f64; 3]) -> [f64; 3] {
     let n = pts.n[k];
-    let du: [f64; 3] = std::array::from_fn(|c| uf[c] - pts.u[k][c]);
+    let du: [f64; 3] = std::array::from_fn(|c| uf[c] - us[c]);
     let dn = du[0] * n[0] + du[1] * n[1] + du[2] * n[2];
     std::array::from_fn(|i| {
         pts.w[k]
