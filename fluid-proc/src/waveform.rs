@@ -12,9 +12,72 @@
 //! Between rows p(t) is linear, outside the rows constant (the first or the last value); with
 //! a period, t mod period is looked up. The fluid applies p at the level of its tractions,
 //! t_n + αf Δt.
+//!
+//! The rows may instead come from a CSV file, `table_csv = "lv-pressure.csv"` (relative to the
+//! case file): two columns, t in s and p in mmHg, under one header row; lines starting with
+//! `#` are comments ([`read_csv_mmhg`]). `cases/valve/lv-pressure.csv` is the LV waveform the
+//! valve cases use.
+
+use std::path::Path;
 
 use crate::FluidError;
 use crate::participant::MMHG;
+
+/// The rows (t in s, p in mmHg) of a CSV file: one header row, then two numeric columns per
+/// row; `#` starts a comment line. `field` names the case field in errors.
+///
+/// # Errors
+/// [`FluidError::Parameter`] naming the file and its line for a file that cannot be read, a
+/// row without two columns or a column that is not a number. The rows' own checks (times that
+/// increase, finite values) are [`PressureTable::from_mmhg`]'s.
+pub fn read_csv_mmhg(path: &Path, field: &str) -> Result<Vec<[f64; 2]>, FluidError> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        FluidError::parameter(field, format!("{}: cannot read: {e}", path.display()))
+    })?;
+    // The file's line of a record: the first line at or after its byte offset that is not a
+    // comment (the reader's own line count leaves comments out, and a record's offset is where
+    // the comments before it begin).
+    let line_of = |byte: u64| {
+        let start = usize::try_from(byte).unwrap_or(usize::MAX).min(text.len());
+        let first = text[..start].matches('\n').count() + 1;
+        let skipped = text[start..]
+            .lines()
+            .take_while(|l| l.trim_start().starts_with('#'))
+            .count();
+        first + skipped
+    };
+    let at = |byte: Option<u64>, what: String| {
+        let place = byte.map(|b| format!(":{}", line_of(b))).unwrap_or_default();
+        FluidError::parameter(field, format!("{}{place}: {what}", path.display()))
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let mut rows = Vec::new();
+    for record in reader.records() {
+        let record =
+            record.map_err(|e| at(e.position().map(csv::Position::byte), e.to_string()))?;
+        let byte = record.position().map(csv::Position::byte);
+        if record.len() != 2 {
+            return Err(at(
+                byte,
+                format!(
+                    "a row is `t_s, p_mmhg`; this one has {} columns",
+                    record.len()
+                ),
+            ));
+        }
+        let mut row = [0.0; 2];
+        for (k, v) in row.iter_mut().enumerate() {
+            *v = record[k]
+                .parse()
+                .map_err(|_| at(byte, format!("`{}` is not a number", &record[k])))?;
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
 
 /// A piecewise-linear pressure history p(t), in dyn/cm² (converted from mmHg on input).
 #[derive(Clone, Debug, PartialEq)]
@@ -116,6 +179,48 @@ mod tests {
         let once = PressureTable::from_mmhg(&[[0.1, 5.0], [0.2, 15.0]], None, "t").unwrap();
         assert_eq!(once.at(0.0), 5.0 * MMHG);
         assert_eq!(once.at(3.0), 15.0 * MMHG);
+    }
+
+    #[test]
+    fn the_shipped_lv_waveform_reads_as_its_figures_say() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/valve/lv-pressure.csv");
+        let rows = read_csv_mmhg(&path, "table_csv").unwrap();
+        let tab = PressureTable::from_mmhg(&rows, Some(0.86), "table_csv").unwrap();
+        let mm = |t: f64| tab.at(t) / MMHG;
+        // The paper's stated figures: the peak, 127 mmHg at 0.25 s, and the period.
+        let (peak_t, peak) = (0..=8600)
+            .map(|i| f64::from(i) * 1e-4)
+            .map(|t| (t, mm(t)))
+            .fold((0.0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+        assert!((peak - 127.0).abs() < 1e-9 && (peak_t - 0.25).abs() < 1e-9);
+        assert!((mm(0.1) - mm(0.96)).abs() < 1e-9);
+        // Near 0 by 0.4 s, a few mmHg of filling in diastole, continuous over the period.
+        assert!(mm(0.4) < 5.0);
+        assert!((430..860).all(|i| (0.5..10.0).contains(&mm(f64::from(i) * 1e-3))));
+        assert!((mm(0.0) - mm(0.86 - 1e-12)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_bad_csv_names_the_file_and_the_line() {
+        let dir = std::env::temp_dir().join(format!("vs-waveform-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("bad.csv");
+        std::fs::write(&f, "t_s,p_mmhg\n0.0,8\n# a comment\n0.1,eighty\n").unwrap();
+        let e = read_csv_mmhg(&f, "boundary[1].table_csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("boundary[1].table_csv") && e.contains("bad.csv:4") && e.contains("eighty"),
+            "{e}"
+        );
+        std::fs::write(&f, "t_s,p_mmhg\n0.0,8,9\n").unwrap();
+        let e = read_csv_mmhg(&f, "f").unwrap_err().to_string();
+        assert!(e.contains("columns") || e.contains("fields"), "{e}");
+        let e = read_csv_mmhg(&dir.join("none.csv"), "f")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("none.csv") && e.contains("cannot read"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

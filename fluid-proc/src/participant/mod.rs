@@ -30,6 +30,7 @@
 //! kind = "pressure"
 //! input = "inlet_pressure"               # or value = 1333.2 (dyn/cm²), or value_mmhg = 10,
 //!                                        # or table_mmhg = [[t, p], …] (+ period; waveform)
+//!                                        # or table_csv = "lv-pressure.csv" (t s, p mmHg)
 //! backflow = 0.0                         # γ (default 0.5)
 //! [[participant.params.boundary]]
 //! face = "outlet"
@@ -121,7 +122,7 @@ use crate::solver::{
     FluidSolver, FluidState, Immersed, NewtonParams, Outlet, PointRow, Rcr, WarmStart,
 };
 use crate::vms::Fluid;
-use crate::waveform::PressureTable;
+use crate::waveform::{PressureTable, read_csv_mmhg};
 
 /// 1 mmHg in dyn/cm².
 pub const MMHG: f64 = 1333.22;
@@ -430,26 +431,36 @@ impl FluidParticipant {
                                 b.input.is_some(),
                                 b.value.is_some() || b.value_mmhg.is_some(),
                                 b.table_mmhg.is_some(),
+                                b.table_csv.is_some(),
                             ];
                             if given.iter().filter(|&&g| g).count() > 1 {
                                 return Err(FluidError::parameter(
                                     &field("input"),
-                                    "give one of `input`, a value and `table_mmhg`",
+                                    "give one of `input`, a value, `table_mmhg` and `table_csv`",
                                 )
                                 .into());
                             }
-                            if b.period.is_some() && b.table_mmhg.is_none() {
+                            let table = b.table_mmhg.is_some() || b.table_csv.is_some();
+                            if b.period.is_some() && !table {
                                 return Err(FluidError::parameter(
                                     &field("period"),
-                                    "a period belongs to a `table_mmhg`",
+                                    "a period belongs to a `table_mmhg` or `table_csv`",
                                 )
                                 .into());
                             }
+                            let rows = match (&b.table_mmhg, &b.table_csv) {
+                                (Some(rows), _) => Some((rows.clone(), field("table_mmhg"))),
+                                (None, Some(file)) => {
+                                    let f = field("table_csv");
+                                    let path = std::path::Path::new(&cfg.case_dir).join(file);
+                                    Some((read_csv_mmhg(&path, &f)?, f))
+                                }
+                                (None, None) => None,
+                            };
                             if let Some(input) = &b.input {
                                 self.pressure_inputs.push((input.clone(), t));
-                            } else if let Some(rows) = &b.table_mmhg {
-                                let tab =
-                                    PressureTable::from_mmhg(rows, b.period, &field("table_mmhg"))?;
+                            } else if let Some((rows, f)) = rows {
+                                let tab = PressureTable::from_mmhg(&rows, b.period, &f)?;
                                 s.set_pressure(t, tab.at(0.0));
                                 self.pressure_tables.push((tab, t));
                             } else {

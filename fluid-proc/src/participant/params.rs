@@ -301,6 +301,9 @@ pub struct BoundarySpec {
     pub input: Option<String>,
     /// The pressure as a table of (t in s, p in mmHg), linear between rows ([`crate::waveform`]).
     pub table_mmhg: Option<Vec<[f64; 2]>>,
+    /// The same table from a CSV file relative to the case file (t s, p mmHg; one header row;
+    /// [`crate::waveform::read_csv_mmhg`]).
+    pub table_csv: Option<String>,
     /// The table's period in s (t is taken modulo it).
     pub period: Option<f64>,
     /// Resistance R.
