@@ -243,6 +243,9 @@ pub struct FluidParticipant {
     outside: usize,
     /// Sub-steps the last solve took (0: whole).
     last_substeps: usize,
+    /// The deepest split of the window's iterations so far: its later iterations start
+    /// there ([`NewtonParams::halvings`]), so that they all solve the same discrete step.
+    window_halvings: usize,
     /// The last coupling iteration's solution and its window's predictor residual, the next
     /// iteration's warm start.
     warm: Option<WarmStart>,
@@ -275,6 +278,7 @@ impl FluidParticipant {
             window_seconds: [0.0; 4],
             outside: 0,
             last_substeps: 0,
+            window_halvings: 0,
             warm: None,
         })
     }
@@ -972,8 +976,12 @@ impl Subsolver for FluidParticipant {
             self.window_seconds[3] += t_locate.elapsed().as_secs_f64();
         }
         let a = step.alpha;
+        if iteration <= 1 {
+            self.window_halvings = 0;
+        }
         let newton = NewtonParams {
             substeps: self.params.substeps,
+            halvings: self.window_halvings,
             ..NewtonParams::default()
         };
         // The window's first iteration has no warm start (accept and reject drop it).
@@ -1003,6 +1011,7 @@ impl Subsolver for FluidParticipant {
         }
         self.last_newton = info.iterations;
         self.last_substeps = info.substeps;
+        self.window_halvings = self.window_halvings.max(info.halvings());
         if info.substeps > 0 {
             eprintln!(
                 "fluid: step {} (t = {:.6e} s, Δt {:e} s), coupling iteration {iteration}: taken in {} sub-steps",

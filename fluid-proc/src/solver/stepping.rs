@@ -17,6 +17,10 @@ pub struct NewtonParams {
     /// How many times a failing time step may be halved ([`FluidSolver::step`]); 0: a step
     /// that fails is an error.
     pub substeps: usize,
+    /// Halvings taken from the start, without trying the step whole ([`FluidSolver::step`]):
+    /// a coupling window whose first iterations needed sub-steps keeps them, so that every
+    /// iteration of the window solves the same discrete equations.
+    pub halvings: usize,
 }
 
 impl Default for NewtonParams {
@@ -32,6 +36,7 @@ impl Default for NewtonParams {
                 max_iter: 2000,
             }),
             substeps: 0,
+            halvings: 0,
         }
     }
 }
@@ -81,6 +86,17 @@ pub struct NewtonInfo {
     pub preconditioner_seconds: f64,
 }
 
+impl NewtonInfo {
+    /// The depth of the split: 0 for a whole step, k when the smallest sub-step was dt/2ᵏ
+    /// (at most ⌈log₂ substeps⌉ halvings give `substeps` steps).
+    pub fn halvings(&self) -> usize {
+        match self.substeps {
+            0 | 1 => 0,
+            n => (usize::BITS - (n - 1).leading_zeros()) as usize,
+        }
+    }
+}
+
 impl FluidSolver {
     /// Solves the steady equations (no time term) from the current state.
     ///
@@ -108,7 +124,9 @@ impl FluidSolver {
     /// dominant shrinks as 1/Δt, and the stabilization τ_M, no longer bounded by Δt/2, follows
     /// the velocity), where half steps are cheap: on the pipe below, Δt = 0.1 s fails after 20
     /// Newton iterations and 35 s of direct solves, Δt = 0.025 s takes 3–4 iterations of
-    /// 20–40 GMRES iterations each. [`NewtonInfo::substeps`] reports the split.
+    /// 20–40 GMRES iterations each. [`NewtonInfo::substeps`] reports the split
+    /// ([`NewtonInfo::halvings`] its depth). With `params.halvings` > 0 the step is split that
+    /// many times from the start.
     ///
     /// # Errors
     /// As [`solve_steady`](Self::solve_steady); `dt` must be positive.
@@ -118,6 +136,16 @@ impl FluidSolver {
         alpha: GenAlpha,
         params: &NewtonParams,
     ) -> Result<NewtonInfo, FluidError> {
+        let half = NewtonParams {
+            substeps: params.substeps.saturating_sub(1),
+            halvings: params.halvings.saturating_sub(1),
+            ..*params
+        };
+        if params.halvings > 0 {
+            // The guess of a warm start is the whole step's end, not the first half's.
+            self.warm = None;
+            return self.step_halves(dt, alpha, &half);
+        }
         if params.substeps == 0 {
             return self.step_whole(dt, alpha, params);
         }
@@ -134,33 +162,38 @@ impl FluidSolver {
             Err(
                 FluidError::Newton { .. }
                 | FluidError::Mesh(IgaError::NoConvergence { .. } | IgaError::Factorization { .. }),
-            ) => {
-                let half = NewtonParams {
-                    substeps: params.substeps - 1,
-                    ..*params
-                };
-                let target = self.fixed.clone();
-                self.fixed = target
-                    .iter()
-                    .enumerate()
-                    .map(|(k, v)| v.map(|v| 0.5 * (self.up[k] + v)))
-                    .collect();
-                let first = self.step(0.5 * dt, alpha, &half);
-                self.fixed = target;
-                let mut info = first?;
-                let second = self.step(0.5 * dt, alpha, &half)?;
-                info.substeps = info.substeps.max(1) + second.substeps.max(1);
-                info.iterations += second.iterations;
-                info.residuals.extend(second.residuals);
-                info.linear_iterations.extend(second.linear_iterations);
-                info.assembly_seconds += second.assembly_seconds;
-                info.solve_seconds += second.solve_seconds;
-                info.preconditioner_seconds += second.preconditioner_seconds;
-                info.immersed_seconds += second.immersed_seconds;
-                Ok(info)
-            }
+            ) => self.step_halves(dt, alpha, &half),
             other => other,
         }
+    }
+
+    /// The step as two of `dt`/2, each by [`step`](Self::step) with `half`: the first towards
+    /// the velocity data halfway between the current state and the step's, the second to them.
+    fn step_halves(
+        &mut self,
+        dt: f64,
+        alpha: GenAlpha,
+        half: &NewtonParams,
+    ) -> Result<NewtonInfo, FluidError> {
+        let target = self.fixed.clone();
+        self.fixed = target
+            .iter()
+            .enumerate()
+            .map(|(k, v)| v.map(|v| 0.5 * (self.up[k] + v)))
+            .collect();
+        let first = self.step(0.5 * dt, alpha, half);
+        self.fixed = target;
+        let mut info = first?;
+        let second = self.step(0.5 * dt, alpha, half)?;
+        info.substeps = info.substeps.max(1) + second.substeps.max(1);
+        info.iterations += second.iterations;
+        info.residuals.extend(second.residuals);
+        info.linear_iterations.extend(second.linear_iterations);
+        info.assembly_seconds += second.assembly_seconds;
+        info.solve_seconds += second.solve_seconds;
+        info.preconditioner_seconds += second.preconditioner_seconds;
+        info.immersed_seconds += second.immersed_seconds;
+        Ok(info)
     }
 
     /// One step as a whole.

@@ -280,6 +280,61 @@ fn a_warm_started_step_matches_the_cold_step_in_fewer_iterations() {
     );
 }
 
+/// A step taken in halves from the start (`halvings`, as a coupling window that once needed
+/// sub-steps takes its later iterations) is the two half steps it stands for, and says so.
+#[test]
+fn a_step_halved_from_the_start_is_its_two_half_steps() {
+    let mut s =
+        FluidSolver::new(pipe(0.5, 2.0, 2, 6), Fluid::BLOOD, Stabilization::default()).unwrap();
+    s.set_velocity(&["lumen"], |_| [0.0; 3]).unwrap();
+    let inlet = s.add_traction("inlet", 0.0, 0.5).unwrap();
+    s.add_traction("outlet", 0.0, 0.5).unwrap();
+    s.set_pressure(inlet, 1333.2);
+    let ga = GenAlpha::from_rho_inf(0.5);
+    let dt = 1e-2;
+    s.step(dt, ga, &NewtonParams::default()).unwrap();
+    let start = s.save();
+    let whole = s.step(dt, ga, &NewtonParams::default()).unwrap();
+    let x_whole = s.state().to_vec();
+    s.restore(&start).unwrap();
+    let forced = NewtonParams {
+        halvings: 1,
+        ..NewtonParams::default()
+    };
+    let split = s.step(dt, ga, &forced).unwrap();
+    let x_split = s.state().to_vec();
+    s.restore(&start).unwrap();
+    for _ in 0..2 {
+        s.step(0.5 * dt, ga, &NewtonParams::default()).unwrap();
+    }
+    let x_halves = s.state().to_vec();
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let diff = |a: &[f64], b: &[f64]| {
+        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        norm(&d) / norm(b)
+    };
+    assert_eq!((whole.substeps, whole.halvings()), (0, 0));
+    assert_eq!((split.substeps, split.halvings()), (2, 1), "{split:?}");
+    // The same two half steps (roundoff), and not the whole step: the time error differs.
+    let same = diff(&x_split, &x_halves);
+    let other = diff(&x_split, &x_whole);
+    assert!(
+        same < 1e-12,
+        "forced halving against two half steps: {same:e}"
+    );
+    assert!(
+        other > 1e3 * same.max(1e-15),
+        "the whole step differs by only {other:e}"
+    );
+    // The split's depth as the coupling window keeps it.
+    let info = |substeps| NewtonInfo {
+        substeps,
+        ..NewtonInfo::default()
+    };
+    let depth: Vec<usize> = [0, 2, 3, 4, 5, 8].map(|n| info(n).halvings()).to_vec();
+    assert_eq!(depth, [0, 1, 2, 2, 3, 3]);
+}
+
 /// A window's later coupling iterations keep the elements its first iteration's points cut
 /// (where τ_M is scaled): moving the points into other elements changes their own rows but not
 /// the scaled set until the hold is released.
