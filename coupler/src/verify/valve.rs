@@ -10,8 +10,9 @@
 //! about 0.1 cm apart, under one fluid element, and the jet passes between them), so the full
 //! check fails that row until it is mended. CA (surface measure and pair count) and the
 //! Gorlin EOA are reported next to the paper's deforming-wall values, time-averaged over the
-//! runs' last steps. The quick check runs the opening case for three steps (about 2 minutes)
-//! and asserts the mass balance and the passes.
+//! runs' last steps, on two lumen meshes (M0 and a coarser one, [`Mesh`]) with their relative
+//! differences next to the paper's between M1 and M2. The quick check runs the opening case
+//! for three steps (about 2 minutes) and asserts the mass balance and the passes.
 //!
 //! The closing run with the artery deforming (`cases/immersed/closing-valve-m0-deforming.toml`,
 //! three processes: fluid, artery, valve) asserts the mass balance through the moving wall
@@ -65,6 +66,40 @@ fn common_rows(tag: &str, sum: &Summary, passes: f64, guard: f64) -> Result<Vec<
             passes,
         ),
     ])
+}
+
+/// The steps (of 1 ms) over which the quasi-steady figures are averaged: the last of each run.
+const QUASI_STEADY: usize = 10;
+
+/// The two lumen meshes of the quasi-steady pair. The coarse one halves M0's axial elements and
+/// has 3 instead of 4 radially; the morphed mesh that carries the root's geometry, the
+/// elements around and the leaflets stay, so the two differ in the fluid's resolution alone.
+#[derive(Clone, Copy)]
+enum Mesh {
+    M0,
+    Coarse,
+}
+
+impl Mesh {
+    fn name(self) -> &'static str {
+        match self {
+            Mesh::M0 => "m0",
+            Mesh::Coarse => "coarse",
+        }
+    }
+
+    fn apply(self, case: &Case) -> Result<Case, String> {
+        let mut case = case.clone();
+        if let Mesh::Coarse = self {
+            let d = case
+                .design
+                .as_mut()
+                .ok_or("the valve case has no [design] to coarsen")?;
+            d.volume.radial = 3;
+            d.volume.axial /= 2;
+        }
+        Ok(case)
+    }
 }
 
 /// The leaflet thickness of the M0 cases (cm): the attachment gap is stated against it.
@@ -171,50 +206,84 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         )?);
         return Ok(rows);
     }
+    // The quasi-steady pair on M0 and on the coarser lumen mesh: the closed valve's CA and
+    // the open valve's EOA, and their relative differences between the meshes.
     let closing = load("closing-valve-m0")?;
-    let sum = ok(s.run(&closing, "closing-valve-m0"))?;
-    // Reached: 7.0e-7 over 40 steps.
-    rows.extend(common_rows("closing", &sum, 12.0, 3e-6)?);
-    let n = 20;
-    let regurgitant = -mean_last(series(&sum, "fluid.outlet_flow_rate")?, n);
-    rows.push(Row::at_most(
+    let (mut ca, mut eoa) = (Vec::new(), Vec::new());
+    for (mesh, tag) in [
+        (Mesh::M0, "closing"),
+        (Mesh::Coarse, "closing, coarse mesh"),
+    ] {
+        let case = mesh.apply(&closing)?;
+        let sum = ok(s.run(&case, &format!("closing-valve-{}", mesh.name())))?;
+        // Reached: 7.0e-7 over 40 steps on M0.
+        rows.extend(common_rows(tag, &sum, 12.0, 3e-6)?);
+        let n = QUASI_STEADY;
+        let regurgitant = -mean_last(series(&sum, "fluid.outlet_flow_rate")?, n);
+        rows.push(Row::at_most(
+            CASE,
+            format!(
+                "{tag}: regurgitant flow over the last {n} steps / the systolic flow scale \
+                 ({SYSTOLIC_FLOW} mL/s)"
+            ),
+            regurgitant / SYSTOLIC_FLOW,
+            0.01,
+        ));
+        let area = mean_last(series(&sum, "valve.ca")?, n);
+        rows.push(Row::reported(
+            CASE,
+            format!(
+                "{tag}: CA against the surfaces over the last {n} steps, cm² (the paper's 4.54 \
+                 with a deforming wall; the shell-only closure 1.29–1.87)"
+            ),
+            area,
+            4.54,
+        ));
+        rows.push(Row::reported(
+            CASE,
+            format!("{tag}: CA by the paper's pair count over the last {n} steps, cm²"),
+            mean_last(series(&sum, "valve.ca_pairs")?, n),
+            4.54,
+        ));
+        ca.push(area);
+    }
+    for (mesh, tag) in [
+        (Mesh::M0, "opening"),
+        (Mesh::Coarse, "opening, coarse mesh"),
+    ] {
+        let case = mesh.apply(&opening)?;
+        let sum = ok(s.run(&case, &format!("opening-valve-{}", mesh.name())))?;
+        // Reached: 6.1e-8 over 35 steps on M0.
+        rows.extend(common_rows(tag, &sum, 12.0, 3e-7)?);
+        let n = QUASI_STEADY;
+        let area = mean_last(series(&sum, "fluid.gorlin_eoa")?, n);
+        rows.push(Row::reported(
+            CASE,
+            format!(
+                "{tag}: the Gorlin EOA over the last {n} steps, cm² (Q {:.1} mL/s, Δp {:.2} \
+                 mmHg; the paper's 3.92 with a deforming wall)",
+                mean_last(series(&sum, "fluid.gorlin_q")?, n),
+                mean_last(series(&sum, "fluid.gorlin_dp")?, n),
+            ),
+            area,
+            3.92,
+        ));
+        eoa.push(area);
+    }
+    let rel = |v: &[f64]| (v[1] - v[0]).abs() / v[0].abs().max(f64::MIN_POSITIVE);
+    rows.push(Row::reported(
         CASE,
-        format!(
-            "closing: regurgitant flow over the last {n} steps / the systolic flow scale \
-             ({SYSTOLIC_FLOW} mL/s)"
-        ),
-        regurgitant / SYSTOLIC_FLOW,
-        0.01,
+        "closing: CA's relative difference, coarse mesh against M0 (the paper's 3.69 % between \
+         M1 and M2)",
+        rel(&ca),
+        0.0369,
     ));
     rows.push(Row::reported(
         CASE,
-        format!(
-            "closing: CA against the surfaces over the last {n} steps, cm² (the paper's 4.54 \
-             with a deforming wall; the shell-only closure 1.29–1.87)"
-        ),
-        mean_last(series(&sum, "valve.ca")?, n),
-        4.54,
-    ));
-    rows.push(Row::reported(
-        CASE,
-        format!("closing: CA by the paper's pair count over the last {n} steps, cm²"),
-        mean_last(series(&sum, "valve.ca_pairs")?, n),
-        4.54,
-    ));
-    let sum = ok(s.run(&opening, "opening-valve-m0"))?;
-    // Reached: 6.1e-8 over 35 steps.
-    rows.extend(common_rows("opening", &sum, 12.0, 3e-7)?);
-    let n = 10;
-    rows.push(Row::reported(
-        CASE,
-        format!(
-            "opening: the Gorlin EOA over the last {n} steps, cm² (Q {:.1} mL/s, Δp {:.2} mmHg; \
-             the paper's 3.92 with a deforming wall)",
-            mean_last(series(&sum, "fluid.gorlin_q")?, n),
-            mean_last(series(&sum, "fluid.gorlin_dp")?, n),
-        ),
-        mean_last(series(&sum, "fluid.gorlin_eoa")?, n),
-        3.92,
+        "opening: EOA's relative difference, coarse mesh against M0 (the paper's 1.69 % between \
+         M1 and M2)",
+        rel(&eoa),
+        0.0169,
     ));
     let deforming = load("closing-valve-m0-deforming")?;
     let sum = ok(s.run(&deforming, "closing-valve-m0-deforming"))?;
