@@ -181,7 +181,7 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     if quick {
         opening.time.steps = Some(3);
         let sum = ok(s.run(&opening, "opening-valve-quick"))?;
-        // Reached: 5.8e-8.
+        // Reached: 7.4e-8 (5.8e-8 at s_shell 0.1).
         rows.extend(common_rows("opening, 3 steps", &sum, 12.0, 3e-7)?);
         let eoa = series(&sum, "fluid.gorlin_eoa")?;
         rows.push(Row::reported(
@@ -216,7 +216,7 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     ] {
         let case = mesh.apply(&closing)?;
         let sum = ok(s.run(&case, &format!("closing-valve-{}", mesh.name())))?;
-        // Reached: 7.0e-7 over 40 steps on M0.
+        // Reached: 3.3e-7 on M0, 2.0e-7 on the coarse mesh (30 steps; 8.4 and 7.9 passes).
         rows.extend(common_rows(tag, &sum, 12.0, 3e-6)?);
         let n = QUASI_STEADY;
         let regurgitant = -mean_last(series(&sum, "fluid.outlet_flow_rate")?, n);
@@ -253,7 +253,7 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     ] {
         let case = mesh.apply(&opening)?;
         let sum = ok(s.run(&case, &format!("opening-valve-{}", mesh.name())))?;
-        // Reached: 6.1e-8 over 35 steps on M0.
+        // Reached: 6.1e-8 on M0, 3.8e-8 on the coarse mesh (30 steps; 7.5 and 7.6 passes).
         rows.extend(common_rows(tag, &sum, 12.0, 3e-7)?);
         let n = QUASI_STEADY;
         let area = mean_last(series(&sum, "fluid.gorlin_eoa")?, n);
