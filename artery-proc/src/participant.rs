@@ -350,6 +350,8 @@ pub struct ArteryParticipant {
     /// Whether `next` holds an iterate of the current window (the next iteration's warm
     /// start); dropped by accept and reject.
     iterate: bool,
+    /// The end time of the last accepted step (a checkpoint's time).
+    t_accepted: f64,
     attachment: Option<Attachment>,
     /// Points of `attachment_reference` outside the wall, held to their nearest inside.
     attachment_outside: usize,
@@ -375,6 +377,7 @@ impl ArteryParticipant {
             writer: None,
             last_info: 0,
             iterate: false,
+            t_accepted: 0.0,
             attachment: None,
             attachment_outside: 0,
             probes: None,
@@ -466,11 +469,7 @@ impl ArteryParticipant {
     fn write_results(&mut self, t: f64) -> Result<(), ArteryError> {
         let wall = self.wall.as_ref().expect("initialized");
         if self.writer.is_none() {
-            let tess = Tessellation::volume(wall.mesh(), 2);
-            let (pts, _) = wall.mesh().global_points();
-            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
-            let mut geom = Vec::new();
-            tess.sample(&flat, 3, &mut geom);
+            let (tess, geom) = tessellation(wall);
             let w = XdmfWriter::create(&self.out_dir, "artery", &tess, &geom)?;
             self.writer = Some((tess, w));
         }
@@ -654,10 +653,21 @@ impl ArteryParticipant {
     }
 }
 
+/// The sample points of `artery.h5` (2 per element edge) and their reference positions.
+fn tessellation(wall: &Wall) -> (Tessellation, Vec<f64>) {
+    let tess = Tessellation::volume(wall.mesh(), 2);
+    let (pts, _) = wall.mesh().global_points();
+    let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+    let mut geom = Vec::new();
+    tess.sample(&flat, 3, &mut geom);
+    (tess, geom)
+}
+
 impl Subsolver for ArteryParticipant {
     fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let decl = self.setup(cfg)?;
-        if self.params.output_every > 0 {
+        // A resumed run's files are put back to its checkpoint by `read_checkpoint`.
+        if self.params.output_every > 0 && !cfg.resume {
             std::fs::create_dir_all(&self.out_dir)?;
             self.write_results(0.0)?;
         }
@@ -760,6 +770,7 @@ impl Subsolver for ArteryParticipant {
     }
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.t_accepted = step.t_end();
         self.iterate = false;
         self.state = self.next.clone();
         if self.params.output_every > 0 && (step.step + 1).is_multiple_of(self.params.output_every)
@@ -813,16 +824,27 @@ impl Subsolver for ArteryParticipant {
         Ok(q)
     }
 
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(protocol::message::encode(&self.state))
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
+        // The kept (stale) Cholesky factor changes the iterates in the last bits: dropped
+        // at every checkpoint, resumed or not.
+        self.wall.as_mut().expect("initialized").drop_caches();
+        Ok(protocol::message::encode(&(&self.state, self.t_accepted)))
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        let st: State =
+        let (st, t): (State, f64) =
             protocol::message::decode(bytes).map_err(|e| format!("artery checkpoint: {e}"))?;
         st.check_len(self.state.u.len(), "artery")?;
         self.state = st;
         self.iterate = false;
+        self.t_accepted = t;
+        let wall = self.wall.as_mut().expect("initialized");
+        wall.drop_caches();
+        if self.params.output_every > 0
+            && let Some(w) = XdmfWriter::reopen(&self.out_dir, "artery", t)?
+        {
+            self.writer = Some((tessellation(self.wall.as_ref().expect("initialized")).0, w));
+        }
         Ok(())
     }
 }

@@ -81,6 +81,9 @@ pub struct Case {
     /// names the file NAME there (e.g. `mesh.file = "$design/geometry.json"`), so that every
     /// process reads the one geometry and none rebuilds it.
     pub design: Option<geometry::design::DesignCase>,
+    /// The valve over a cardiac cycle (`[cycle]`): the figures read off the run's series
+    /// into `summary.json`'s `cycle`, and `cycle.png` ([`crate::cycle`]).
+    pub cycle: Option<crate::cycle::CycleSpec>,
     /// Directory of the case file (not in the file).
     #[serde(skip)]
     pub dir: PathBuf,
@@ -625,6 +628,9 @@ impl Case {
         }
         if !(0.0..=1.0).contains(&t.rho_inf) {
             return Err(self.err("time.rho_inf", format!("{}: must be in [0, 1]", t.rho_inf)));
+        }
+        if let Some(c) = &self.cycle {
+            c.validate().map_err(|m| self.err("cycle", m))?;
         }
         for (name, v) in [
             ("run.timeout", self.run.timeout),

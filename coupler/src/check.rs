@@ -47,7 +47,7 @@ pub fn check_participants(
             continue;
         }
         let program = launcher.program_for(case, i);
-        let cfg = crate::run::configure(case, i, &scratch, alpha, case.time.n_steps());
+        let cfg = crate::run::configure(case, i, &scratch, alpha, case.time.n_steps(), false);
         let decl = run_check(&program, &p.name, &cfg)?;
         raw.insert(p.name.clone(), decl);
     }
@@ -246,7 +246,7 @@ pub fn participant_tool(
     let p = &case.participant[i];
     let alpha = GenAlpha::from_rho_inf(case.time.rho_inf);
     let scratch = scratch_dir("tool");
-    let cfg = crate::run::configure(case, i, &scratch, alpha, case.time.n_steps());
+    let cfg = crate::run::configure(case, i, &scratch, alpha, case.time.n_steps(), false);
     let spawn_err = |detail: String| CouplerError::Spawn {
         participant: p.name.clone(),
         program: program.display().to_string(),

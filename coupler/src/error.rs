@@ -106,6 +106,9 @@ pub enum CouplerError {
         /// Cause.
         detail: String,
     },
+    /// A checkpoint that does not belong to this run (`--resume`).
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
     /// A message out of order.
     #[error("protocol error with `{participant}`: {detail}")]
     Protocol {

@@ -168,7 +168,7 @@ impl Engine<'_> {
         let alpha = self.alpha();
         let steps = case.time.n_steps();
         for i in 0..self.peers.len() {
-            let cfg = configure(case, i, &self.out_dir, alpha, steps);
+            let cfg = configure(case, i, &self.out_dir, alpha, steps, self.resume);
             self.peers
                 .send(i, &Down::Configure(cfg), "configure".into())?;
         }

@@ -21,12 +21,13 @@
 //! | `multiplier` | the semi-implicit update of the fluid–structure multiplier |
 //! | [`signals`], `progress` | stop signals; the progress display |
 //! | [`output`] | `interface.h5` and `summary.json` |
+//! | [`cycle`], `plot` | the valve's figures over a cardiac cycle (EOA, CA, volumes, times); `cycle.png` |
 //! | [`verify`] | the verification ladder (`valsalva verify`) |
 //! | [`bench`] | benchmarks: the transport (`valsalva bench transport`), the coupled valve step (`valsalva bench valve-step`) |
 //!
-//! Checkpoint and restart of a run (the coupler asking every participant to write or read its
-//! state, `Down::WriteCheckpoint`/`ReadCheckpoint`, and its own state beside them) is not
-//! there yet; it will be a module of its own beside the driver.
+//! Checkpoint and restart ([`checkpoint`]): every `output.checkpoint_every` steps each
+//! participant writes its state (`Down::WriteCheckpoint`) and the coupler its own beside
+//! them; `valsalva run --resume` reads them back and continues, bit for bit.
 //!
 //! The coupler depends on `protocol` and `timeint`, and on `stubs` to validate stub
 //! parameters before any process starts and for the closed-form references of its
@@ -37,7 +38,7 @@
 //! ```no_run
 //! use coupler::{case::Case, run::{run_case, RunOptions}, supervisor::ProcessLauncher};
 //! let case = Case::load("cases/verify/elastic-tube-1d.toml".as_ref()).unwrap();
-//! let opts = RunOptions { out_dir: "out".into(), run_id: None, progress: true, timeout: None };
+//! let opts = RunOptions { out_dir: "out".into(), run_id: None, progress: true, timeout: None, resume: false };
 //! let mut launcher = ProcessLauncher::new(None, protocol::ipc::default_root());
 //! let summary = run_case(&case, &opts, &mut launcher).map_err(|(e, _)| e).unwrap();
 //! println!("{} steps, {:.1} coupling iterations per step", summary.steps, summary.mean_iterations);
@@ -52,12 +53,14 @@ pub mod case;
 pub mod check;
 pub mod checkpoint;
 mod convergence;
+pub mod cycle;
 pub mod error;
 mod fields;
 mod handshake;
 mod multiplier;
 pub mod output;
 mod peers;
+mod plot;
 pub mod prestress;
 mod progress;
 pub mod run;

@@ -42,6 +42,10 @@ enum Cmd {
         /// Directory of the participant programs (default: next to valsalva).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
+        /// Continue the run in OUT from its last complete checkpoint (`[output]
+        /// checkpoint_every`); a checkpoint of another case or version is refused.
+        #[arg(long)]
+        resume: bool,
     },
     /// Validate a case without running it: the case file, then each physics participant's
     /// parameters, mesh, faces and files (`<role>-proc check`).
@@ -162,6 +166,7 @@ fn main() -> ExitCode {
             timeout,
             quiet,
             bin_dir,
+            resume,
         } => {
             run::install_signal_handlers();
             let opts = RunOptions {
@@ -169,6 +174,7 @@ fn main() -> ExitCode {
                 run_id: None,
                 progress: !quiet,
                 timeout,
+                resume,
             };
             match run::run_file(&case, &stubs, &opts, bin_dir) {
                 Ok(s) => {
@@ -183,6 +189,9 @@ fn main() -> ExitCode {
                         100.0 * (c.compute + c.exchange + c.output) / s.wall_time.max(1e-300),
                         out.display()
                     );
+                    if let Some(f) = &s.cycle {
+                        eprintln!("valsalva: {}", coupler::cycle::describe(f));
+                    }
                     ExitCode::SUCCESS
                 }
                 Err((e, s)) => {

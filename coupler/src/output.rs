@@ -95,6 +95,67 @@ impl History {
         })
     }
 
+    /// Opens the file of a run being resumed, keeping its first `records` records (those up
+    /// to the checkpoint) and dropping the rest, which the resumed run writes again. The
+    /// tracks must be the file's.
+    ///
+    /// # Errors
+    /// [`CouplerError::Output`]: no such file, another set of tracks, fewer records.
+    pub fn reopen(
+        path: &Path,
+        tracks: &[(String, String, &[f64])],
+        records: u64,
+    ) -> Result<Self, CouplerError> {
+        let e = h5err(path);
+        let bad = |detail: String| CouplerError::Output {
+            path: path.display().to_string(),
+            detail,
+        };
+        let file = hdf5::File::open_rw(path).map_err(&e)?;
+        let n = usize::try_from(records).unwrap_or(usize::MAX);
+        let mut fields = Vec::new();
+        for (producer, name, initial) in tracks {
+            let ds = file
+                .dataset(&format!("fields/{producer}/{name}/values"))
+                .map_err(|_| bad(format!("no track {producer}/{name}: another run's file")))?;
+            let shape = ds.shape();
+            if shape.len() != 2 || shape[1] != initial.len() || shape[0] < n {
+                return Err(bad(format!(
+                    "track {producer}/{name} is {shape:?}, the resumed run needs at least \
+                     {n} records of {}",
+                    initial.len()
+                )));
+            }
+            ds.resize((n, initial.len())).map_err(&e)?;
+            fields.push((ds, initial.len()));
+        }
+        let open = |name: &str| -> Result<hdf5::Dataset, CouplerError> {
+            let ds = file.dataset(name).map_err(&e)?;
+            ds.resize(n).map_err(&e)?;
+            Ok(ds)
+        };
+        let (step, time, iterations) = (
+            open(history::STEPS)?,
+            open(history::TIME)?,
+            open(history::ITERATIONS)?,
+        );
+        file.flush().map_err(&e)?;
+        Ok(Self {
+            path: path.into(),
+            file,
+            fields,
+            step,
+            time,
+            iterations,
+            records: n,
+        })
+    }
+
+    /// Records written so far.
+    pub fn records(&self) -> u64 {
+        self.records as u64
+    }
+
     /// Appends one record (the fields in the order of `create`) and flushes.
     ///
     /// # Errors
@@ -217,6 +278,12 @@ pub struct Summary {
     /// Time series of the quantities every participant (and the coupler) report per step,
     /// keyed `participant.quantity`.
     pub series: BTreeMap<String, Vec<f64>>,
+    /// The checkpoint steps this run was resumed from (`--resume`), in order.
+    #[serde(default)]
+    pub resumed_from: Vec<u64>,
+    /// The valve's figures over the cycle, for a case with `[cycle]` ([`crate::cycle`]).
+    #[serde(default)]
+    pub cycle: Option<crate::cycle::CycleFigures>,
 }
 
 impl Summary {

@@ -101,6 +101,7 @@ pub fn rigid_wall_traction(
         run_id: None,
         progress,
         timeout: None,
+        resume: false,
     };
     let summary = run_case(&c, &opts, launcher).map_err(|(e, _)| e)?;
     let history = run_dir.join("interface.h5");

@@ -56,6 +56,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Override of `run.timeout`, in s.
     pub timeout: Option<f64>,
+    /// Continue from the last complete checkpoint in `out_dir` (`--resume`).
+    pub resume: bool,
 }
 
 /// True when `VALSALVA_TRACE` is set: every coupling iteration's residuals go to stderr.
@@ -101,6 +103,8 @@ pub(crate) struct Engine<'c> {
     pub dissipation: f64,
     /// Output directory.
     pub out_dir: PathBuf,
+    /// The run resumes from a checkpoint.
+    pub resume: bool,
 }
 
 impl Engine<'_> {
@@ -109,11 +113,160 @@ impl Engine<'_> {
         GenAlpha::from_rho_inf(self.case.time.rho_inf)
     }
 
+    /// Writes a checkpoint of the state after step `n` (ending at `t`): every participant
+    /// its file, then the coupler its own; then drops the acceleration history (the
+    /// documented reset of [`crate::checkpoint`]).
+    fn checkpoint(&mut self, n: u64, t: f64) -> Result<(), CouplerError> {
+        use crate::checkpoint as ck;
+        let dir = ck::begin(&self.out_dir)?;
+        for i in 0..self.peers.len() {
+            let path = dir.join(format!("{}.ckpt", self.peers.list[i].name));
+            self.peers.send(
+                i,
+                &Down::WriteCheckpoint {
+                    path: path.display().to_string(),
+                },
+                format!("step {n} (write checkpoint)"),
+            )?;
+        }
+        for i in 0..self.peers.len() {
+            match self.peers.wait(i)? {
+                Up::CheckpointDone => {}
+                u => return Err(self.peers.unexpected(i, &u, "CheckpointDone")),
+            }
+        }
+        let records = self.history.as_ref().map_or(0, History::records);
+        ck::Checkpoint::take(
+            self.case,
+            n,
+            t,
+            self.dissipation,
+            &self.fields,
+            &self.summary,
+            records,
+        )
+        .write(&dir.join(ck::FILE))?;
+        ck::commit(&self.out_dir)?;
+        self.groups = self.new_groups();
+        // The summary as of the checkpoint, so that a run killed past it leaves one too.
+        self.sync_timings();
+        self.update_cycle();
+        self.summary.write(&self.out_dir)
+    }
+
+    /// The acceleration groups of the case, with empty histories.
+    fn new_groups(&self) -> Vec<Group> {
+        self.case
+            .coupling
+            .acceleration
+            .iter()
+            .map(|a| {
+                let members = a
+                    .fields
+                    .iter()
+                    .map(|f| fields::index(&self.fields, f).expect("validated"))
+                    .collect();
+                Group::new(a, members, &self.fields)
+            })
+            .collect()
+    }
+
+    /// Restores the run from the checkpoint `c` in `dir` ([`load_checkpoint`]): every
+    /// participant reads its file, the coupler its fields, dissipation and summary.
+    fn resume(
+        &mut self,
+        dir: &Path,
+        c: crate::checkpoint::Checkpoint,
+    ) -> Result<crate::checkpoint::Checkpoint, CouplerError> {
+        for i in 0..self.peers.len() {
+            let path = dir.join(format!("{}.ckpt", self.peers.list[i].name));
+            if !path.is_file() {
+                return Err(CouplerError::Checkpoint(format!(
+                    "{} is missing: the checkpoint of step {} has no state of participant `{}`",
+                    path.display(),
+                    c.step,
+                    self.peers.list[i].name
+                )));
+            }
+            self.peers.send(
+                i,
+                &Down::ReadCheckpoint {
+                    path: path.display().to_string(),
+                },
+                format!("resume from step {} (read checkpoint)", c.step),
+            )?;
+        }
+        for i in 0..self.peers.len() {
+            match self.peers.wait(i)? {
+                Up::CheckpointDone => {}
+                u => return Err(self.peers.unexpected(i, &u, "CheckpointDone")),
+            }
+        }
+        c.restore(&mut self.fields)?;
+        self.dissipation = c.dissipation;
+        let s = &mut self.summary;
+        let before = &c.summary;
+        s.steps = before.steps;
+        s.simulated_time = before.simulated_time;
+        s.step_records = before.step_records.clone();
+        s.series = before.series.clone();
+        s.unconverged = before.unconverged.clone();
+        s.unconverged_steps = before.unconverged_steps;
+        s.resumed_from.push(c.step);
+        Ok(c)
+    }
+
+    /// The cycle's figures from the series so far, into the summary ([`crate::cycle`]).
+    fn update_cycle(&mut self) {
+        if let Some(c) = &self.case.cycle {
+            self.summary.cycle = Some(crate::cycle::CycleFigures::of(
+                c,
+                &self.summary.series,
+                self.case.time.dt,
+            ));
+        }
+    }
+
+    /// `cycle.png` of the series so far, for a case with `[cycle]`.
+    fn plot_cycle(&self) -> Result<(), CouplerError> {
+        match &self.case.cycle {
+            Some(c) => crate::cycle::plot(
+                c,
+                &self.summary.series,
+                self.case.time.dt,
+                &self.out_dir.join("cycle.png"),
+            ),
+            None => Ok(()),
+        }
+    }
+
     /// The coupler's exchange and waiting times into the summary.
     fn sync_timings(&mut self) {
         self.summary.coupler.exchange = self.peers.exchange;
         self.summary.coupler.waiting = self.peers.waiting;
     }
+}
+
+/// The last complete checkpoint in `out` and its directory, checked against `case`.
+///
+/// # Errors
+/// [`CouplerError::Checkpoint`]: none there, or of another case or version (the difference
+/// named); [`CouplerError::Output`]: unreadable.
+pub fn load_checkpoint(
+    case: &Case,
+    out: &Path,
+) -> Result<(PathBuf, crate::checkpoint::Checkpoint), CouplerError> {
+    use crate::checkpoint as ck;
+    let dir = ck::latest(out).ok_or_else(|| {
+        CouplerError::Checkpoint(format!(
+            "--resume: no complete checkpoint in {} (a case needs `[output] \
+             checkpoint_every = N`)",
+            out.join(ck::DIR).display()
+        ))
+    })?;
+    let c = ck::Checkpoint::read(&dir.join(ck::FILE))?;
+    c.check_against(case)?;
+    Ok((dir, c))
 }
 
 /// Runs a case to its end. The summary is written on every path, the history as it goes.
@@ -139,6 +292,19 @@ pub fn run_case(
         summary.status = e.to_string();
         return Err((e.into(), summary));
     }
+    // A checkpoint that is not this run's is refused before anything starts, and before
+    // anything in the directory (its summary first) is touched.
+    let checkpoint = if opts.resume {
+        match load_checkpoint(case, &opts.out_dir) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                summary.status = e.to_string();
+                return Err((e, summary));
+            }
+        }
+    } else {
+        None
+    };
     if let Err(e) = std::fs::create_dir_all(&opts.out_dir) {
         let err = CouplerError::Output {
             path: opts.out_dir.display().to_string(),
@@ -172,8 +338,9 @@ pub fn run_case(
         multiplier,
         dissipation: 0.0,
         out_dir: opts.out_dir.clone(),
+        resume: opts.resume,
     };
-    let result = drive(&mut engine, &run_id, opts, launcher, t_start);
+    let result = drive(&mut engine, &run_id, opts, launcher, t_start, checkpoint);
     stop(&mut engine, result.is_ok());
     engine.sync_timings();
     for p in &engine.peers.list {
@@ -204,6 +371,9 @@ pub fn run_case(
         .map(|r| r.iterations)
         .max()
         .unwrap_or(0);
+    engine.update_cycle();
+    let plotted = engine.plot_cycle();
+    let result = result.and(plotted);
     match result {
         Ok(()) => {
             engine.summary.status = "ok".into();
@@ -226,6 +396,7 @@ fn drive(
     opts: &RunOptions,
     launcher: &mut dyn Launcher,
     t_start: Instant,
+    checkpoint: Option<(PathBuf, crate::checkpoint::Checkpoint)>,
 ) -> Result<(), CouplerError> {
     let case = e.case;
     for i in 0..case.participant.len() {
@@ -253,14 +424,11 @@ fn drive(
         });
     }
     e.setup(run_id, Duration::from_secs_f64(case.run.startup_timeout))?;
-    for a in &case.coupling.acceleration {
-        let members = a
-            .fields
-            .iter()
-            .map(|f| fields::index(&e.fields, f).expect("validated"))
-            .collect();
-        e.groups.push(Group::new(a, members, &e.fields));
-    }
+    e.groups = e.new_groups();
+    let resumed = match checkpoint {
+        Some((dir, c)) => Some(e.resume(&dir, c)?),
+        None => None,
+    };
     if case.output.history {
         let t0 = Instant::now();
         let tracks: Vec<(String, String, &[f64])> = e
@@ -274,18 +442,27 @@ fn drive(
                 (producer, f.name.clone(), f.value.as_slice())
             })
             .collect();
-        e.history = Some(History::create(
-            &opts.out_dir.join(message::history::FILE),
-            &tracks,
-        )?);
+        let path = opts.out_dir.join(message::history::FILE);
+        e.history = Some(match &resumed {
+            Some(c) => History::reopen(&path, &tracks, c.history_records)?,
+            None => History::create(&path, &tracks)?,
+        });
         e.summary.coupler.output += t0.elapsed().as_secs_f64();
     }
     let steps = case.time.n_steps();
     let mut progress = Progress::new(steps, opts.progress);
     let mut last_summary = Instant::now();
+    let mut last_plot = Instant::now();
     let alpha = e.alpha();
     let mut summary_every = Duration::from_secs(2);
-    for n in 0..steps {
+    let first = resumed.as_ref().map_or(0, |c| c.step + 1);
+    if let Some(c) = &resumed {
+        eprintln!(
+            "valsalva: resumed from the checkpoint of step {} (t = {:e} s)",
+            c.step, c.t
+        );
+    }
+    for n in first..steps {
         crate::signals::check()?;
         let info = StepInfo {
             step: n,
@@ -301,26 +478,24 @@ fn drive(
             let values: Vec<&[f64]> = e.fields.iter().map(|f| f.consumed.as_slice()).collect();
             h.record(n, info.t_end(), rec.iterations, &values)?;
         }
-        let every = case.output.checkpoint_every;
-        if every > 0 && ((n + 1) % every == 0 || n + 1 == steps) {
-            crate::checkpoint::Checkpoint::take(
-                &case.case.name,
-                n,
-                info.t_end(),
-                e.dissipation,
-                &e.fields,
-            )
-            .write(&opts.out_dir.join(crate::checkpoint::FILE))?;
-        }
         e.summary.steps = n + 1;
         e.summary.simulated_time = info.t_end();
         progress.step(&rec, t_start);
         e.summary.step_records.push(rec);
+        let every = case.output.checkpoint_every;
+        if every > 0 && ((n + 1) % every == 0 || n + 1 == steps) {
+            e.checkpoint(n, info.t_end())?;
+        }
         if last_summary.elapsed() > summary_every {
             let t1 = Instant::now();
             e.summary.wall_time = t_start.elapsed().as_secs_f64();
             e.sync_timings();
+            e.update_cycle();
             e.summary.write(&opts.out_dir)?;
+            if last_plot.elapsed() > Duration::from_secs(60) {
+                e.plot_cycle()?;
+                last_plot = Instant::now();
+            }
             // Keep the rewrites of a growing summary under ~5 % of the run.
             summary_every = summary_every.max(t1.elapsed() * 20);
             last_summary = Instant::now();
@@ -388,6 +563,10 @@ pub fn run_file(
     for s in stubs {
         case.apply_stub(s).map_err(|e| (e.into(), None))?;
     }
+    // A resumed run's checkpoint is checked before the design is rebuilt over the old one.
+    if opts.resume {
+        load_checkpoint(&case, &opts.out_dir).map_err(|e| (e, None))?;
+    }
     // The design, once, before any process starts; the participants read its files.
     case.build_design(&opts.out_dir.join("design"))
         .map_err(|e| (e.into(), None))?;
@@ -400,7 +579,14 @@ pub fn run_file(
 }
 
 /// The [`Configure`] message of participant `i` of `case`.
-pub fn configure(case: &Case, i: usize, out_dir: &Path, alpha: GenAlpha, steps: u64) -> Configure {
+pub fn configure(
+    case: &Case,
+    i: usize,
+    out_dir: &Path,
+    alpha: GenAlpha,
+    steps: u64,
+    resume: bool,
+) -> Configure {
     let p = &case.participant[i];
     let multiplier = case
         .multiplier
@@ -423,5 +609,6 @@ pub fn configure(case: &Case, i: usize, out_dir: &Path, alpha: GenAlpha, steps: 
         steps,
         alpha,
         multiplier,
+        resume,
     }
 }

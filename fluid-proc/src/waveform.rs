@@ -194,9 +194,11 @@ mod tests {
             .fold((0.0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
         assert!((peak - 127.0).abs() < 1e-9 && (peak_t - 0.25).abs() < 1e-9);
         assert!((mm(0.1) - mm(0.96)).abs() < 1e-9);
-        // Near 0 by 0.4 s, a few mmHg of filling in diastole, continuous over the period.
+        // Ejection from the aortic 80 mmHg at t = 0, near 0 by 0.4 s, a few mmHg of filling
+        // in diastole, the isovolumic contraction back to 80 mmHg, continuous over the period.
+        assert_eq!(mm(0.0), 80.0);
         assert!(mm(0.4) < 5.0);
-        assert!((430..860).all(|i| (0.5..10.0).contains(&mm(f64::from(i) * 1e-3))));
+        assert!((430..=800).all(|i| (0.5..10.0).contains(&mm(f64::from(i) * 1e-3))));
         assert!((mm(0.0) - mm(0.86 - 1e-12)).abs() < 1e-6);
     }
 

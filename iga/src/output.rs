@@ -294,6 +294,9 @@ struct Step {
     attributes: Vec<(String, usize, String)>,
 }
 
+/// The dataset of the output times (one per `write_step`).
+const TIMES: &str = "times";
+
 /// An HDF5 + XDMF time series over one tessellation.
 pub struct XdmfWriter {
     h5_path: PathBuf,
@@ -345,6 +348,11 @@ impl XdmfWriter {
             .map_err(&e)?;
         file.create_group("geometry").map_err(&e)?;
         file.create_group("fields").map_err(&e)?;
+        file.new_dataset::<f64>()
+            .chunk(64)
+            .shape(0..)
+            .create(TIMES)
+            .map_err(&e)?;
         file.flush().map_err(&e)?;
         Ok(Self {
             h5_path,
@@ -355,6 +363,100 @@ impl XdmfWriter {
             cells: tess.num_cells(),
             steps: Vec::new(),
         })
+    }
+
+    /// Opens the series `<dir>/<stem>.h5` of a run being resumed from a checkpoint at time
+    /// `t`: its output times up to `t` are kept, the later ones (written after the
+    /// checkpoint by the run that stopped) dropped, and the index rewritten; the next
+    /// [`write_step`](Self::write_step) appends. `None` when there is no such file (the
+    /// run had written nothing yet).
+    ///
+    /// # Errors
+    /// [`IgaError::Output`] naming the file: unreadable, or not a series this writer wrote.
+    pub fn reopen(dir: &Path, stem: &str, t: f64) -> Result<Option<Self>, IgaError> {
+        let h5_path = dir.join(format!("{stem}.h5"));
+        let xdmf_path = dir.join(format!("{stem}.xdmf"));
+        if !h5_path.is_file() {
+            return Ok(None);
+        }
+        let path_for_errors = h5_path.clone();
+        let e = h5(&path_for_errors);
+        let bad = |detail: String| IgaError::Output {
+            path: path_for_errors.display().to_string(),
+            detail,
+        };
+        let file = hdf5::File::open_rw(&h5_path).map_err(&e)?;
+        let topo = file.dataset("mesh/topology").map_err(&e)?.shape();
+        let points = file.dataset("mesh/geometry").map_err(&e)?.shape()[0];
+        let kind = match topo.get(1) {
+            Some(8) => CellKind::Hexahedron,
+            Some(4) => CellKind::Quadrilateral,
+            n => return Err(bad(format!("cells of {n:?} nodes"))),
+        };
+        let times_ds = file
+            .dataset(TIMES)
+            .map_err(|_| bad("no output times: written by an older valsalva".into()))?;
+        let times: Vec<f64> = times_ds.read_raw().map_err(&e)?;
+        let keep = times
+            .iter()
+            .take_while(|&&x| x <= t + 1e-12 * t.abs())
+            .count();
+        let geometry = file.group("geometry").map_err(&e)?;
+        let fields = file.group("fields").map_err(&e)?;
+        let names = fields.member_names().map_err(&e)?;
+        for k in keep..times.len() {
+            let step = format!("{k:06}");
+            if geometry.link_exists(&step) {
+                geometry.unlink(&step).map_err(&e)?;
+            }
+            for n in &names {
+                let g = fields.group(n).map_err(&e)?;
+                if g.link_exists(&step) {
+                    g.unlink(&step).map_err(&e)?;
+                }
+            }
+        }
+        times_ds.resize(keep).map_err(&e)?;
+        let mut steps = Vec::with_capacity(keep);
+        for (k, &time) in times.iter().take(keep).enumerate() {
+            let step = format!("{k:06}");
+            let geometry_path = if geometry.link_exists(&step) {
+                format!("/geometry/{step}")
+            } else {
+                "/mesh/geometry".to_owned()
+            };
+            let mut attributes = Vec::new();
+            for n in &names {
+                let g = fields.group(n).map_err(&e)?;
+                if g.link_exists(&step) {
+                    let nc = g.dataset(&step).map_err(&e)?.shape().get(1).copied();
+                    attributes.push((n.clone(), nc.unwrap_or(1), format!("/fields/{n}/{step}")));
+                }
+            }
+            attributes.sort();
+            steps.push(Step {
+                time,
+                geometry: geometry_path,
+                attributes,
+            });
+        }
+        file.flush().map_err(&e)?;
+        let w = Self {
+            h5_path,
+            xdmf_path,
+            file,
+            kind,
+            points,
+            cells: topo[0],
+            steps,
+        };
+        w.write_index()?;
+        Ok(Some(w))
+    }
+
+    /// The output times written.
+    pub fn times(&self) -> Vec<f64> {
+        self.steps.iter().map(|s| s.time).collect()
     }
 
     /// The XDMF index file.
@@ -435,7 +537,12 @@ impl XdmfWriter {
                 .map_err(&e)?;
             attributes.push((name.to_owned(), nc, format!("/fields/{name}/{step}")));
         }
+        let times = self.file.dataset(TIMES).map_err(&e)?;
+        times.resize(k + 1).map_err(&e)?;
+        times.write_slice(&[time][..], k..k + 1).map_err(&e)?;
         self.file.flush().map_err(&e)?;
+        // Named order, so that an index rebuilt by `reopen` reads the same.
+        attributes.sort();
         self.steps.push(Step {
             time,
             geometry: geometry_path,
@@ -487,5 +594,67 @@ impl XdmfWriter {
         };
         std::fs::write(&tmp, x).map_err(io)?;
         std::fs::rename(&tmp, &self.xdmf_path).map_err(io)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One quadrilateral of four points, its rows the identity.
+    fn quad() -> Tessellation {
+        let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..4).map(|i| (vec![i], vec![1.0])).collect();
+        Tessellation::from_rows(CellKind::Quadrilateral, &rows, vec![0, 1, 2, 3])
+    }
+
+    #[test]
+    fn a_reopened_series_keeps_the_steps_up_to_the_checkpoint_and_appends() {
+        let dir = std::env::temp_dir().join(format!("xdmf-reopen-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let geom = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+        let write = |w: &mut XdmfWriter, t: f64| {
+            let moved: Vec<f64> = geom.iter().map(|x| x + t).collect();
+            let p = [t; 4];
+            let u = [t; 12];
+            w.write_step(t, Some(&moved), &[("velocity", 3, &u), ("pressure", 1, &p)])
+                .unwrap();
+        };
+        // The uninterrupted series, 0.1 … 0.4.
+        let mut whole = XdmfWriter::create(&dir, "whole", &quad(), &geom).unwrap();
+        for k in 1..=4 {
+            write(&mut whole, f64::from(k) * 0.1);
+        }
+        // A run that wrote 0.1 … 0.3, stopped, and resumes from a checkpoint at 0.2.
+        let mut cut = XdmfWriter::create(&dir, "cut", &quad(), &geom).unwrap();
+        for k in 1..=3 {
+            write(&mut cut, f64::from(k) * 0.1);
+        }
+        drop(cut);
+        let mut cut = XdmfWriter::reopen(&dir, "cut", 0.2)
+            .unwrap()
+            .expect("the file");
+        assert_eq!(cut.times(), vec![0.1, 0.2]);
+        write(&mut cut, 0.30000000000000004);
+        write(&mut cut, 0.4);
+        drop(cut);
+        drop(whole);
+        let read = |stem: &str, path: &str| -> Vec<f64> {
+            let f = hdf5::File::open(dir.join(format!("{stem}.h5"))).unwrap();
+            f.dataset(path).unwrap().read_raw().unwrap()
+        };
+        for path in [
+            "times",
+            "geometry/000003",
+            "fields/pressure/000002",
+            "fields/velocity/000003",
+        ] {
+            assert_eq!(read("whole", path), read("cut", path), "{path}");
+        }
+        let index = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.xdmf"))).unwrap();
+        assert_eq!(index("whole").replace("whole.h5", "cut.h5"), index("cut"));
+        // No file: nothing to reopen.
+        assert!(XdmfWriter::reopen(&dir, "absent", 0.2).unwrap().is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

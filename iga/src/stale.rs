@@ -117,6 +117,15 @@ impl<F: Factorization> StaleFactor<F> {
         self.fresh = false;
     }
 
+    /// Forgets the factor and every decision about it: the next solve factors the matrix it
+    /// is given, as a new `StaleFactor` would (a checkpoint: a run resumed there and one
+    /// that went on solve alike).
+    pub fn forget(&mut self) {
+        self.factor = None;
+        self.fresh = false;
+        self.refactor = false;
+    }
+
     /// Whether a factor is kept.
     pub fn has_factor(&self) -> bool {
         self.factor.is_some()

@@ -149,6 +149,10 @@ pub struct Configure {
     pub alpha: GenAlpha,
     /// The dynamic augmented Lagrangian, when this participant reads the multiplier field.
     pub multiplier: Option<MultiplierInfo>,
+    /// The run resumes from a checkpoint: write no initial results; `ReadCheckpoint`
+    /// follows and puts the result files back to its step.
+    #[serde(default)]
+    pub resume: bool,
 }
 
 /// The dynamic augmented Lagrangian coupling (Kamensky et al. 2015) as a participant sees it.

@@ -194,11 +194,15 @@ pub trait Subsolver {
     }
 
     /// The state at the last accepted step, as bytes that [`read_checkpoint`](Self::read_checkpoint)
-    /// restores bit for bit.
+    /// restores bit for bit. A solver that keeps anything for speed only whose value still
+    /// changes its iterates in the last bits (a kept preconditioner, search hints) drops it
+    /// here, so that the run after a checkpoint is the same whether or not it was resumed
+    /// from it; and it keeps in the bytes what it needs to put its result files back to
+    /// this step.
     ///
     /// # Errors
     /// As the physics sees fit.
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>>;
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>>;
 
     /// Restores a state written by [`write_checkpoint`](Self::write_checkpoint).
     ///

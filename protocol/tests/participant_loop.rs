@@ -57,7 +57,7 @@ impl Subsolver for Accumulator {
             value: self.state,
         }])
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(self.state.to_le_bytes().to_vec())
     }
     fn read_checkpoint(&mut self, b: &[u8]) -> SolverResult<()> {
@@ -125,6 +125,7 @@ fn setup(c: &mut memory::MemoryEndpoint) -> StepInfo {
         steps: 3,
         alpha,
         multiplier: None,
+        resume: false,
     };
     assert!(matches!(
         call(c, &Down::Configure(cfg)),

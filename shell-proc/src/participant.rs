@@ -92,7 +92,8 @@ use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
 use crate::shell::{
-    Constraint, ImmersedPenalty, Loads, NewtonParams, Patch, Shell, State, WallPenalty, predict,
+    Constraint, ContactMemory, ImmersedPenalty, Loads, NewtonParams, Patch, Shell, State,
+    WallPenalty, predict,
 };
 
 /// The participant's parameters.
@@ -425,6 +426,22 @@ pub fn case_loads(spec: &LoadSpec, shell: &Shell) -> Result<Loads, ShellError> {
     Ok(loads)
 }
 
+/// The sample points of `shell.h5` (4 per element edge) and their reference positions.
+fn tessellation(shell: &Shell) -> (Tessellation, Vec<f64>) {
+    let surfaces: Vec<_> = shell.patches().iter().map(|p| p.surface.clone()).collect();
+    let numbering: Vec<Vec<usize>> = shell
+        .patches()
+        .iter()
+        .zip(shell.offsets())
+        .map(|(p, o)| (0..p.surface.points().len()).map(|i| i + o).collect())
+        .collect();
+    let tess = Tessellation::surface(&surfaces, &numbering, 4);
+    let flat: Vec<f64> = shell.reference_points().iter().flatten().copied().collect();
+    let mut geom = Vec::new();
+    tess.sample(&flat, 3, &mut geom);
+    (tess, geom)
+}
+
 /// Builds the shell of `params` (files relative to `case_dir`); returns it with the monitored
 /// points resolved to (patch index, uv).
 ///
@@ -629,6 +646,8 @@ pub struct ShellParticipant {
     last_iterations: usize,
     /// The attachment gap of the last coupling iteration (n + αf, cm).
     last_gap: crate::shell::AttachmentGap,
+    /// The end time of the last accepted step (a checkpoint's time).
+    t_accepted: f64,
 }
 
 impl ShellParticipant {
@@ -650,6 +669,7 @@ impl ShellParticipant {
             writer: None,
             last_iterations: 0,
             last_gap: Default::default(),
+            t_accepted: 0.0,
         })
     }
 
@@ -763,17 +783,7 @@ impl ShellParticipant {
     fn write_results(&mut self, t: f64) -> Result<(), ShellError> {
         let shell = self.shell.as_ref().expect("initialized");
         if self.writer.is_none() {
-            let surfaces: Vec<_> = shell.patches().iter().map(|p| p.surface.clone()).collect();
-            let numbering: Vec<Vec<usize>> = shell
-                .patches()
-                .iter()
-                .zip(shell.offsets())
-                .map(|(p, o)| (0..p.surface.points().len()).map(|i| i + o).collect())
-                .collect();
-            let tess = Tessellation::surface(&surfaces, &numbering, 4);
-            let flat: Vec<f64> = shell.reference_points().iter().flatten().copied().collect();
-            let mut geom = Vec::new();
-            tess.sample(&flat, 3, &mut geom);
+            let (tess, geom) = tessellation(shell);
             let w = XdmfWriter::create(&self.out_dir, "shell", &tess, &geom)?;
             self.writer = Some((tess, w));
         }
@@ -811,7 +821,8 @@ impl ShellParticipant {
 impl Subsolver for ShellParticipant {
     fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let decl = self.setup(cfg)?;
-        if self.params.output_every > 0 {
+        // A resumed run's files are put back to its checkpoint by `read_checkpoint`.
+        if self.params.output_every > 0 && !cfg.resume {
             std::fs::create_dir_all(&self.out_dir)?;
             self.write_results(0.0)?;
         }
@@ -903,6 +914,7 @@ impl Subsolver for ShellParticipant {
     }
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.t_accepted = step.t_end();
         self.state = self.next.clone();
         let shell = self.shell.as_mut().expect("initialized");
         // Contact pairs at the accepted state (for CA and the written contact status).
@@ -1002,15 +1014,32 @@ impl Subsolver for ShellParticipant {
         Ok(q)
     }
 
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
-        Ok(protocol::message::encode(&self.state))
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
+        let shell = self.shell.as_mut().expect("initialized");
+        shell.drop_caches();
+        let memory = shell.contact_memory();
+        Ok(protocol::message::encode(&(
+            &self.state,
+            self.t_accepted,
+            memory,
+        )))
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        let st: State =
+        let (st, t, memory): (State, f64, ContactMemory) =
             protocol::message::decode(bytes).map_err(|e| format!("shell checkpoint: {e}"))?;
         st.check_len(self.state.u.len(), "shell")?;
         self.state = st;
+        self.t_accepted = t;
+        self.shell
+            .as_mut()
+            .expect("initialized")
+            .set_contact_memory(&memory);
+        if self.params.output_every > 0
+            && let Some(w) = XdmfWriter::reopen(&self.out_dir, "shell", t)?
+        {
+            self.writer = Some((tessellation(self.shell()).0, w));
+        }
         Ok(())
     }
 }

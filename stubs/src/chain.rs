@@ -260,7 +260,7 @@ impl Subsolver for ChainPart {
         }
         Ok(q)
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         let mut v = self.sys.to_flat();
         v.push(self.x_left);
         Ok(crate::flat_bytes(&[&v]))

@@ -172,7 +172,7 @@ impl Subsolver for DalPart {
             },
         ])
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(crate::flat_bytes(&[&self.sys.to_flat()]))
     }
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {

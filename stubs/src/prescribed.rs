@@ -214,7 +214,7 @@ impl Subsolver for Prescribed {
             })
             .collect())
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(Vec::new())
     }
     fn read_checkpoint(&mut self, _: &[u8]) -> SolverResult<()> {

@@ -151,7 +151,7 @@ impl Subsolver for Replay {
     fn accept(&mut self, _: &StepInfo) -> SolverResult<Vec<Quantity>> {
         Ok(Vec::new())
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(Vec::new())
     }
     fn read_checkpoint(&mut self, _: &[u8]) -> SolverResult<()> {

@@ -191,7 +191,7 @@ impl Subsolver for TubeSolid {
     fn accept(&mut self, _: &StepInfo) -> SolverResult<Vec<Quantity>> {
         Ok(Vec::new())
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(Vec::new())
     }
     fn read_checkpoint(&mut self, _: &[u8]) -> SolverResult<()> {
@@ -442,7 +442,7 @@ impl Subsolver for TubeFluid {
             },
         ])
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(crate::flat_bytes(&[&self.v0, &self.p0, &self.a0]))
     }
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {

@@ -30,6 +30,7 @@ fn check_builds_a_stub_and_refuses_bad_parameters_and_unknown_kinds() {
         steps: 1,
         alpha: timeint::GenAlpha::from_rho_inf(1.0),
         multiplier: None,
+        resume: false,
     };
     let check = |kind: &str, split: usize| {
         let mut child = Command::new(env!("CARGO_BIN_EXE_valsalva-stub"))

@@ -146,6 +146,12 @@ pub struct Wall {
 }
 
 impl Wall {
+    /// Forgets the kept (stale) Cholesky factor: the next solve factors afresh. A
+    /// checkpoint calls it, so that a run resumed there and one that went on solve alike.
+    pub fn drop_caches(&mut self) {
+        self.chol.forget();
+    }
+
     /// A wall on `mesh` (reference configuration) of density `rho` (g/cm³) and mass-proportional
     /// damping `c_damp` (s⁻¹), with the given constraints.
     ///

@@ -100,7 +100,7 @@ impl Subsolver for Echo {
     fn accept(&mut self, _: &StepInfo) -> SolverResult<Vec<Quantity>> {
         Ok(Vec::new())
     }
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
         Ok(Vec::new())
     }
     fn read_checkpoint(&mut self, _: &[u8]) -> SolverResult<()> {
@@ -197,6 +197,7 @@ fn bench_ipc(n: usize, rounds: usize) -> Result<Vec<f64>, String> {
                 steps: 1,
                 alpha,
                 multiplier: None,
+                resume: false,
             };
             call(&mut ep, &Down::Configure(cfg))?;
             let x = FieldSpec {

@@ -76,6 +76,7 @@ impl Setup {
             run_id: None,
             progress: false,
             timeout: Some(120.0),
+            resume: false,
         };
         let mut launcher =
             ProcessLauncher::new(self.bin_dir.clone(), protocol::ipc::default_root());

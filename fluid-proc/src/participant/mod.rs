@@ -246,6 +246,8 @@ pub struct FluidParticipant {
     /// The deepest split of the window's iterations so far: its later iterations start
     /// there ([`NewtonParams::halvings`]), so that they all solve the same discrete step.
     window_halvings: usize,
+    /// The end time of the last accepted step (a checkpoint's time).
+    t_accepted: f64,
     /// The last coupling iteration's solution and its window's predictor residual, the next
     /// iteration's warm start.
     warm: Option<WarmStart>,
@@ -279,6 +281,7 @@ impl FluidParticipant {
             outside: 0,
             last_substeps: 0,
             window_halvings: 0,
+            t_accepted: 0.0,
             warm: None,
         })
     }
@@ -765,14 +768,53 @@ impl FluidParticipant {
         Ok(())
     }
 
+    /// The sample points of `fluid.h5` (2 per element edge) and their reference positions.
+    fn volume_tessellation(&self) -> (Tessellation, Vec<f64>) {
+        let s = self.solver.as_ref().expect("initialized");
+        let tess = Tessellation::volume(s.mesh(), 2);
+        let (pts, _) = s.mesh().global_points();
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let mut geom = Vec::new();
+        tess.sample(&flat, 3, &mut geom);
+        (tess, geom)
+    }
+
+    /// The sample points of `fluid_wss.h5` on the `wss` faces and their positions.
+    fn wss_tessellation(&self) -> Result<(Tessellation, Vec<f64>), FluidError> {
+        let s = self.solver.as_ref().expect("initialized");
+        let (mut surfaces, mut numbering) = (Vec::new(), Vec::new());
+        for face in &self.params.wss {
+            let (sf, nb) = s.mesh().boundary_surfaces(face)?;
+            surfaces.extend(sf);
+            numbering.extend(nb);
+        }
+        let tess = Tessellation::surface(&surfaces, &numbering, 2);
+        let (pts, _) = s.mesh().global_points();
+        let geom = tess.sample_points(&pts);
+        Ok((tess, geom))
+    }
+
+    /// Puts the result files back to the checkpoint at time `t` (a resumed run): the output
+    /// times after it, written by the run that stopped, are dropped; the next writes append.
+    fn reopen_results(&mut self, t: f64) -> Result<(), FluidError> {
+        if let Some(w) = XdmfWriter::reopen(&self.out_dir, "fluid", t)? {
+            self.writer = Some((self.volume_tessellation().0, w));
+        }
+        if !self.params.wss.is_empty()
+            && let Some(w) = XdmfWriter::reopen(&self.out_dir, "fluid_wss", t)?
+        {
+            self.wss_writer = Some((self.wss_tessellation()?.0, w));
+        }
+        for (name, _, writer) in &mut self.planes {
+            *writer = XdmfWriter::reopen(&self.out_dir, &format!("fluid_plane_{name}"), t)?;
+        }
+        Ok(())
+    }
+
     fn write_results(&mut self, t: f64) -> Result<(), FluidError> {
         let s = self.solver.as_ref().expect("initialized");
         if self.writer.is_none() {
-            let tess = Tessellation::volume(s.mesh(), 2);
-            let (pts, _) = s.mesh().global_points();
-            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
-            let mut geom = Vec::new();
-            tess.sample(&flat, 3, &mut geom);
+            let (tess, geom) = self.volume_tessellation();
             let w = XdmfWriter::create(&self.out_dir, "fluid", &tess, &geom)?;
             self.writer = Some((tess, w));
         }
@@ -796,15 +838,7 @@ impl FluidParticipant {
         // would double count: each face's projection is kept where it is non-zero).
         if !self.params.wss.is_empty() {
             if self.wss_writer.is_none() {
-                let (mut surfaces, mut numbering) = (Vec::new(), Vec::new());
-                for face in &self.params.wss {
-                    let (sf, nb) = s.mesh().boundary_surfaces(face)?;
-                    surfaces.extend(sf);
-                    numbering.extend(nb);
-                }
-                let tess = Tessellation::surface(&surfaces, &numbering, 2);
-                let (pts, _) = s.mesh().global_points();
-                let geom = tess.sample_points(&pts);
+                let (tess, geom) = self.wss_tessellation()?;
                 let w = XdmfWriter::create(&self.out_dir, "fluid_wss", &tess, &geom)?;
                 self.wss_writer = Some((tess, w));
             }
@@ -850,7 +884,8 @@ impl FluidParticipant {
 impl Subsolver for FluidParticipant {
     fn initialize(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let decl = self.setup(cfg)?;
-        if self.params.output_every > 0 {
+        // A resumed run's files are put back to its checkpoint by `read_checkpoint`.
+        if self.params.output_every > 0 && !cfg.resume {
             std::fs::create_dir_all(&self.out_dir)?;
             self.write_results(0.0)?;
         }
@@ -1022,6 +1057,7 @@ impl Subsolver for FluidParticipant {
     }
 
     fn accept(&mut self, step: &StepInfo) -> SolverResult<Vec<Quantity>> {
+        self.t_accepted = step.t_end();
         let s = self.solver.as_ref().expect("initialized");
         // With a moving wall: the outward flow through it and through every face at n + αf,
         // the level of the mesh and of the no-slip datum.
@@ -1164,21 +1200,29 @@ impl Subsolver for FluidParticipant {
         Ok(())
     }
 
-    fn write_checkpoint(&self) -> SolverResult<Vec<u8>> {
+    fn write_checkpoint(&mut self) -> SolverResult<Vec<u8>> {
+        // The kept ILU factors and the point location hints change the iterates in the last
+        // bits: dropped at every checkpoint, resumed or not.
+        self.solver().drop_caches();
         let st = self.accepted.as_ref().expect("initialized");
         Ok(bincode::serde::encode_to_vec(
-            st,
+            (st, self.t_accepted),
             bincode::config::standard(),
         )?)
     }
 
     fn read_checkpoint(&mut self, bytes: &[u8]) -> SolverResult<()> {
-        let (st, _): (FluidState, usize) =
+        let ((st, t), _): ((FluidState, f64), usize) =
             bincode::serde::decode_from_slice(bytes, bincode::config::standard())
                 .map_err(|e| format!("fluid checkpoint: {e}"))?;
         self.solver().restore(&st)?;
+        self.solver().drop_caches();
         self.accepted = Some(st);
         self.warm = None;
+        self.t_accepted = t;
+        if self.params.output_every > 0 {
+            self.reopen_results(t)?;
+        }
         Ok(())
     }
 }

@@ -378,6 +378,15 @@ impl FluidSolver {
         }
     }
 
+    /// Drops what is kept across steps for speed only, whose value still moves the iterates
+    /// in the last bits: the kept ILU factors (refactored at the next solve) and the
+    /// immersed points' location hints. A checkpoint calls it, so that a run resumed there
+    /// and one that went on take the same iterations.
+    pub fn drop_caches(&mut self) {
+        self.factor = linear::Factor::None;
+        self.immersed_hints.clear();
+    }
+
     /// Restores a state from [`save`](Self::save).
     ///
     /// # Errors

@@ -179,6 +179,34 @@ impl Shell {
         on
     }
 
+    /// What contact remembers from step to step: the element pairs the pattern couples (the
+    /// pattern, hence the factorization's order, follows them) and the side of each nearby
+    /// surface every quadrature point was on (the crossing check), in a fixed order.
+    pub fn contact_memory(&self) -> ContactMemory {
+        let mut sides: Vec<((usize, usize), bool)> =
+            self.contact_sides.iter().map(|(k, v)| (*k, *v)).collect();
+        sides.sort_unstable();
+        ContactMemory {
+            coupled: self.coupled.iter().copied().collect(),
+            sides,
+        }
+    }
+
+    /// Restores [`contact_memory`](Self::contact_memory) (a checkpoint), rebuilding the
+    /// pattern for its element pairs.
+    pub fn set_contact_memory(&mut self, m: &ContactMemory) {
+        self.coupled = m.coupled.iter().copied().collect();
+        self.contact_sides = m.sides.iter().copied().collect();
+        self.rebuild_pattern();
+        self.lu.forget();
+    }
+
+    /// Forgets the kept (stale) LU factor: the next solve factors afresh. A checkpoint calls
+    /// it, so that a run resumed there and one that went on take the same iterations.
+    pub fn drop_caches(&mut self) {
+        self.lu.forget();
+    }
+
     /// Rebuilds the pattern (elements and the coupled element pairs), the scatter maps, the
     /// mass matrix, and forgets the factorization.
     pub(super) fn rebuild_pattern(&mut self) {
@@ -430,4 +458,13 @@ impl Crossing {
             detail: self.detail.clone(),
         }
     }
+}
+
+/// Contact's memory across steps ([`Shell::contact_memory`]), as a checkpoint keeps it.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ContactMemory {
+    /// Element pairs coupled in the pattern.
+    pub coupled: Vec<(usize, usize)>,
+    /// (quadrature point, other patch) → on the side its normal points to.
+    pub sides: Vec<((usize, usize), bool)>,
 }

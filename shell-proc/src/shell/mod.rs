@@ -49,7 +49,7 @@ use contact_terms::scatter_map;
 use element::{geometric_q, skew_pos};
 use loads::edge_load_vector;
 
-pub use contact_terms::Crossing;
+pub use contact_terms::{ContactMemory, Crossing};
 pub use immersed::ImmersedPenalty;
 pub use loads::{EdgeLoad, EdgeMoment, Loads, PointLoad};
 pub use penalty::{AttachmentGap, WallPenalty};

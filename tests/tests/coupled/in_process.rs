@@ -20,6 +20,7 @@ fn threads_over_memory_equal_processes_over_iceoryx2() {
         run_id: None,
         progress: false,
         timeout: Some(60.0),
+        resume: false,
     };
 
     let mut threads = ThreadLauncher {

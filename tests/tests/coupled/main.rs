@@ -7,6 +7,7 @@ mod faults;
 mod fluid;
 mod immersed;
 mod in_process;
+mod restart;
 mod shell;
 mod stubs_and_schemes;
 mod verification;

@@ -1,0 +1,145 @@
+//! Time-series pictures (PNG) of a run's series, one panel per quantity, against t.
+//!
+//! Text needs a font: plotters draws it with ab_glyph from a TrueType file registered once,
+//! DejaVu Sans from Debian's `fonts-dejavu-core` (the README's set-up installs it). Without
+//! the file the panels are drawn without captions, labels or legend, and [`time_series`]
+//! says so on stderr once.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+
+use crate::CouplerError;
+
+/// Where the font is looked for.
+const FONTS: [&str; 2] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Line colours, in order.
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(228, 26, 28),
+    RGBColor(55, 126, 184),
+    RGBColor(77, 175, 74),
+];
+
+/// One panel: a title (with units) and named lines, each a value per step.
+pub struct Panel<'a> {
+    /// Caption, e.g. "flow Q, mL/s".
+    pub title: &'a str,
+    /// (legend, values at steps 0, 1, …).
+    pub lines: Vec<(&'a str, Vec<f64>)>,
+}
+
+/// Registers the font once; whether there is one.
+fn font() -> bool {
+    static FONT: OnceLock<bool> = OnceLock::new();
+    *FONT.get_or_init(|| {
+        for f in FONTS {
+            if let Ok(bytes) = std::fs::read(f) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
+                {
+                    return true;
+                }
+            }
+        }
+        eprintln!(
+            "valsalva: no DejaVu Sans ({}): pictures are drawn without text (apt-get install fonts-dejavu-core)",
+            FONTS[0]
+        );
+        false
+    })
+}
+
+/// Draws `panels` stacked, step n at t = (n + 1) `dt`, into the PNG `path` (written to a
+/// temporary file and renamed: a reader never sees half a picture).
+///
+/// # Errors
+/// [`CouplerError::Output`] naming the file.
+pub fn time_series(path: &Path, dt: f64, panels: &[Panel<'_>]) -> Result<(), CouplerError> {
+    let err = |d: String| CouplerError::Output {
+        path: path.display().to_string(),
+        detail: d,
+    };
+    let text = font();
+    let tmp = path.with_extension("png.tmp.png");
+    {
+        let height = 250 * panels.len().max(1) as u32;
+        let root = BitMapBackend::new(&tmp, (1200, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        let n_max = panels
+            .iter()
+            .flat_map(|p| p.lines.iter().map(|l| l.1.len()))
+            .max()
+            .unwrap_or(0);
+        let t_end = (n_max.max(1) as f64) * dt;
+        for (panel, area) in panels.iter().zip(&areas) {
+            let finite = || {
+                panel
+                    .lines
+                    .iter()
+                    .flat_map(|l| l.1.iter().copied())
+                    .filter(|v| v.is_finite())
+            };
+            let lo = finite().fold(f64::INFINITY, f64::min);
+            let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+            let (lo, hi) = if lo.is_finite() && hi > lo {
+                let pad = 0.05 * (hi - lo);
+                (lo - pad, hi + pad)
+            } else if lo.is_finite() {
+                (lo - 1.0, lo + 1.0)
+            } else {
+                (0.0, 1.0)
+            };
+            let mut b = ChartBuilder::on(area);
+            b.margin(10);
+            if text {
+                b.caption(panel.title, ("sans-serif", 20))
+                    .x_label_area_size(30)
+                    .y_label_area_size(60);
+            }
+            let mut chart = b
+                .build_cartesian_2d(0.0..t_end, lo..hi)
+                .map_err(|e| err(e.to_string()))?;
+            if text {
+                chart
+                    .configure_mesh()
+                    .x_desc("t, s")
+                    .label_style(("sans-serif", 14))
+                    .draw()
+                    .map_err(|e| err(e.to_string()))?;
+            }
+            for (k, (name, values)) in panel.lines.iter().enumerate() {
+                let c = COLOURS[k % COLOURS.len()];
+                let pts = values
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(n, v)| ((n + 1) as f64 * dt, *v));
+                let s = chart
+                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                    .map_err(|e| err(e.to_string()))?;
+                if text {
+                    s.label(*name).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
+                }
+            }
+            if text {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 14))
+                    .draw()
+                    .map_err(|e| err(e.to_string()))?;
+            }
+        }
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}
