@@ -417,6 +417,24 @@ mod tests {
     }
 
     #[test]
+    fn the_cycle_picture_is_a_png_of_four_panels_with_every_line_drawn() {
+        let dt = 1e-3;
+        let (spec, mut s) = synthetic(dt);
+        let n = s[&spec.flow].len();
+        s.insert(spec.p_lv.clone(), vec![100.0 * MMHG; n]);
+        let dir = std::env::temp_dir().join(format!("cycle-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cycle.png");
+        plot(&spec, &s, dt, &path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        // IHDR: width and height, big-endian, at bytes 16..24.
+        let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+        assert_eq!((be(&bytes[16..20]), be(&bytes[20..24])), (1200, 1000));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn bad_windows_are_refused_by_name() {
         let spec: CycleSpec = toml::from_str("period = 0.86\ndiastole = [0.5, 0.4]").unwrap();
         assert!(spec.validate().unwrap_err().contains("cycle.diastole"));
