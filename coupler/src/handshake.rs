@@ -170,7 +170,7 @@ impl Engine<'_> {
         for i in 0..self.peers.len() {
             let cfg = configure(case, i, &self.out_dir, alpha, steps, self.resume);
             self.peers
-                .send(i, &Down::Configure(cfg), "configure".into())?;
+                .send(i, &Down::Configure(Box::new(cfg)), "configure".into())?;
         }
         let mut declared: Vec<BTreeMap<String, Decl>> = Vec::new();
         for i in 0..self.peers.len() {

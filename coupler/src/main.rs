@@ -189,6 +189,22 @@ fn main() -> ExitCode {
                         100.0 * (c.compute + c.exchange + c.output) / s.wall_time.max(1e-300),
                         out.display()
                     );
+                    let memory: Vec<String> = s
+                        .participants
+                        .iter()
+                        .filter_map(|(n, p)| {
+                            p.quantities
+                                .get("peak_memory_mb")
+                                .map(|m| format!("{n} {m:.0} MB"))
+                        })
+                        .collect();
+                    if !memory.is_empty() {
+                        eprintln!(
+                            "valsalva: peak memory {}, coupler {:.0} MB",
+                            memory.join(", "),
+                            protocol::participant::peak_memory_mb()
+                        );
+                    }
                     if let Some(f) = &s.cycle {
                         eprintln!("valsalva: {}", coupler::cycle::describe(f));
                     }

@@ -1,4 +1,5 @@
-//! Progress of a run: a bar on a terminal, a log line every few seconds otherwise.
+//! Progress of a run: a bar on a terminal (steps, simulated time, the wall seconds per step,
+//! ETA), a log line a minute otherwise (and at the first and last step).
 
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
@@ -8,16 +9,20 @@ use crate::output::StepRecord;
 /// The progress display of one run.
 pub(crate) struct Progress {
     steps: u64,
+    /// The first step of this run (after a resume, the checkpoint's step + 1).
+    first: u64,
     bar: Option<indicatif::ProgressBar>,
     last: Instant,
     enabled: bool,
 }
 
 impl Progress {
-    /// For a run of `steps` steps; nothing is shown unless `enabled`.
-    pub(crate) fn new(steps: u64, enabled: bool) -> Self {
+    /// For a run of `steps` steps starting at `first`; nothing is shown unless `enabled`.
+    pub(crate) fn new(steps: u64, first: u64, enabled: bool) -> Self {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(steps);
+            b.set_position(first);
+            b.reset_eta();
             b.set_style(
                 indicatif::ProgressStyle::with_template(
                     "{elapsed_precise} [{bar:30}] step {pos}/{len} ETA {eta} {msg}",
@@ -28,6 +33,7 @@ impl Progress {
         });
         Self {
             steps,
+            first,
             bar,
             last: Instant::now(),
             enabled,
@@ -41,23 +47,24 @@ impl Progress {
             .iter()
             .map(|(k, v)| format!("{k} {v:.1e}"))
             .collect();
+        let done = rec.step + 1;
+        let el = t_start.elapsed().as_secs_f64();
+        let per_step = el / (done - self.first).max(1) as f64;
         let msg = format!(
-            "t = {:.4e} s, {} it, {}",
+            "t = {:.4} s, {per_step:.1} s/step, {} it, {}",
             rec.time,
             rec.iterations,
             res.join(", ")
         );
         if let Some(b) = &self.bar {
-            b.set_position(rec.step + 1);
+            b.set_position(done);
             b.set_message(msg);
         } else if self.enabled
-            && (self.last.elapsed() > Duration::from_secs(5)
-                || rec.step + 1 == self.steps
-                || rec.step == 0)
+            && (self.last.elapsed() > Duration::from_secs(60)
+                || done == self.steps
+                || rec.step == self.first)
         {
-            let done = rec.step + 1;
-            let el = t_start.elapsed().as_secs_f64();
-            let eta = el / done as f64 * (self.steps - done) as f64;
+            let eta = per_step * (self.steps - done) as f64;
             eprintln!("step {done}/{} {msg}, ETA {eta:.0} s", self.steps);
             self.last = Instant::now();
         }

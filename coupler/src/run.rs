@@ -450,12 +450,12 @@ fn drive(
         e.summary.coupler.output += t0.elapsed().as_secs_f64();
     }
     let steps = case.time.n_steps();
-    let mut progress = Progress::new(steps, opts.progress);
+    let first = resumed.as_ref().map_or(0, |c| c.step + 1);
+    let mut progress = Progress::new(steps, first, opts.progress);
     let mut last_summary = Instant::now();
     let mut last_plot = Instant::now();
     let alpha = e.alpha();
     let mut summary_every = Duration::from_secs(2);
-    let first = resumed.as_ref().map_or(0, |c| c.step + 1);
     if let Some(c) = &resumed {
         eprintln!(
             "valsalva: resumed from the checkpoint of step {} (t = {:e} s)",

@@ -212,7 +212,7 @@ pub enum Down {
         participant: String,
     },
     /// The participant's part of the case.
-    Configure(Configure),
+    Configure(Box<Configure>),
     /// Open the field channels. `publish` are the participant's outputs, `subscribe` its inputs.
     OpenFields {
         /// Channels the participant writes.

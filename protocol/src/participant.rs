@@ -178,7 +178,7 @@ fn drive<E: Endpoint>(
     *stage = "configure".into();
     let cfg = loop {
         match d.recv("the configuration")? {
-            Down::Configure(c) => break c,
+            Down::Configure(c) => break *c,
             // The coupler repeats the handshake until it hears the answer.
             Down::Handshake { .. } => continue,
             m => return Err(unexpected(&m, "the configuration")),
@@ -308,7 +308,11 @@ fn drive<E: Endpoint>(
             Down::Shutdown => {
                 *stage = "finalize".into();
                 let r = solver.finalize();
-                let quantities = d.solved(stage, r)?;
+                let mut quantities = d.solved(stage, r)?;
+                quantities.push(crate::message::Quantity {
+                    name: "peak_memory_mb".into(),
+                    value: peak_memory_mb(),
+                });
                 let timings = d.timings;
                 d.send(&Up::Bye {
                     timings,
@@ -380,4 +384,16 @@ fn write_atomically(path: &str, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = format!("{path}.tmp");
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, path)
+}
+
+/// The process's peak resident memory so far (`getrusage`'s `ru_maxrss`), MB.
+pub fn peak_memory_mb() -> f64 {
+    // SAFETY: getrusage(2) fills the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: as above; RUSAGE_SELF is always valid.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
+        u.ru_maxrss as f64 / 1024.0
+    } else {
+        f64::NAN
+    }
 }

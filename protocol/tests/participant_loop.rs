@@ -128,7 +128,7 @@ fn setup(c: &mut memory::MemoryEndpoint) -> StepInfo {
         resume: false,
     };
     assert!(matches!(
-        call(c, &Down::Configure(cfg)),
+        call(c, &Down::Configure(Box::new(cfg))),
         Up::Configured { .. }
     ));
     let i = FieldSpec {

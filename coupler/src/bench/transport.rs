@@ -199,7 +199,7 @@ fn bench_ipc(n: usize, rounds: usize) -> Result<Vec<f64>, String> {
                 multiplier: None,
                 resume: false,
             };
-            call(&mut ep, &Down::Configure(cfg))?;
+            call(&mut ep, &Down::Configure(Box::new(cfg)))?;
             let x = FieldSpec {
                 id: 0,
                 name: "x".into(),

@@ -18,6 +18,7 @@
 //! | `immersed-sealed-disk` | fluid–shell coupling with the multiplier: a clamped disk sealing a pipe deflects as the shell alone does under the pressure jump the fluid shows across it, λ's area mean is that jump, the normal mismatch vanishes; the leak and the block passes per step are guarded (full: on a second mesh) |
 //! | `immersed-leaflets-in-channel` | two flexible leaflets in a pulsatile channel (Kamensky et al. 2015 §4.7): the outflow equals the prescribed inflow, the leaflets mirror each other, the block iteration takes a few passes, and the tip histories draw together over N = 4, 8 (full: 16) |
 //! | `immersed-valve` | the valve x* in the rigid M0 root, closing (inlet 0, outlet 80 mmHg) and opening (inlet 120 mmHg, outlet p0 + RQ): the lumen's mass balance and the block passes; the closed valve's regurgitant flow under 1 % of 310 mL/s (missed on M0); CA and the Gorlin EOA on M0 and a coarser lumen mesh, with their relative differences, reported; the deforming-wall closing run: mass balance through the moving wall, attachment gap under 10 % of the thickness (quick: three opening steps, two deforming closing steps) |
+//! | `valve-cycle` | the README's main job, `cases/valve/demo.toml`: the valve opens before 0.2 s, its Gorlin EOA at peak systole in 3.0–4.5 cm², closed by about 0.4 s, every leaflet in contact over diastole, the lumen's mass balance; EOA and CA next to the paper's, the volumes and the cost per step reported (quick: the first three steps: mass balance and passes) |
 //! | `artery-*` | the artery's standalone checks (`artery-proc verify`: Lamé, finite inflation, sliding ends, prestress, breathing mode) |
 //! | `fluid-*` | the fluid's standalone checks (`fluid-proc verify`: Poiseuille, Womersley, ALE, resistance outlet, RCR Windkessel, immersed disk, Schäfer–Turek 3D-1Z) |
 //! | `shell-*` | the shell's standalone checks (`shell-proc verify`: Scordelis–Lo, pinched cylinder, hemisphere, Sze cantilever, plate vibration, balloon, Fung tube, contact) |
@@ -31,6 +32,7 @@ use crate::run::{RunOptions, run_case};
 use crate::supervisor::ProcessLauncher;
 
 mod channel;
+mod cycle;
 mod immersed;
 mod prestress;
 mod tube3d;
@@ -97,6 +99,7 @@ pub const CHECKS: &[&str] = &[
     "immersed-sealed-disk",
     "immersed-leaflets-in-channel",
     "immersed-valve",
+    "valve-cycle",
     "artery-lame",
     "artery-inflation",
     "artery-sliding",
@@ -141,6 +144,7 @@ pub fn check(name: &str, quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         "immersed-sealed-disk" => immersed::check(quick, s),
         "immersed-leaflets-in-channel" => channel::check(quick, s),
         "immersed-valve" => valve::check(quick, s),
+        "valve-cycle" => cycle::check(quick, s),
         n if n.starts_with("artery-") => physics("artery", &n["artery-".len()..], quick, s),
         n if n.starts_with("shell-") => physics("shell", &n["shell-".len()..], quick, s),
         n if n.starts_with("fluid-") => physics("fluid", &n["fluid-".len()..], quick, s),

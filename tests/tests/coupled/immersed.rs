@@ -141,3 +141,11 @@ fn the_valve_step_benchmark_accounts_for_the_wall_time() {
     assert!(physics > 0.8, "{split}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `valsalva verify valve-cycle` (quick: the first three steps of `cases/valve/demo.toml`, the
+/// README's main job): the valve starting to open under the LV waveform against p0 + RQ, fluid
+/// and shell as processes; the lumen's mass balance at every step and the coupling passes.
+#[test]
+fn the_demo_valve_starts_its_cycle_with_the_lumen_mass_balance() {
+    assert_verify("valve-cycle", Some(3));
+}
