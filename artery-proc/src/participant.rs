@@ -655,12 +655,7 @@ impl ArteryParticipant {
 
 /// The sample points of `artery.h5` (2 per element edge) and their reference positions.
 fn tessellation(wall: &Wall) -> (Tessellation, Vec<f64>) {
-    let tess = Tessellation::volume(wall.mesh(), 2);
-    let (pts, _) = wall.mesh().global_points();
-    let flat: Vec<f64> = pts.iter().flatten().copied().collect();
-    let mut geom = Vec::new();
-    tess.sample(&flat, 3, &mut geom);
-    (tess, geom)
+    Tessellation::volume_with_geometry(wall.mesh(), 2)
 }
 
 impl Subsolver for ArteryParticipant {

@@ -10,7 +10,7 @@
 //! | `eoa_peak_systole` | the Gorlin EOA (paper eq. 19, reported by the fluid) averaged over the steps whose Q is at least `peak_band` × the peak (peak systole); `eoa_at_peak_flow` at the peak step itself |
 //! | `t_open` | the first time Q exceeds `open_fraction` × the peak |
 //! | `t_close` | after the peak, the first time Q falls back under `open_fraction` × the peak |
-//! | `t_sealed` | after the peak, the first time the coaptation area is positive |
+//! | `t_sealed` | after the peak, the first time the coaptation area exceeds half its largest value over diastole (the leaflets may touch near the commissures throughout, so CA > 0 alone marks nothing) |
 //! | `forward_volume`, `regurgitant_volume` | ∫ max(Q, 0) dt and ∫ max(−Q, 0) dt, mL; their ratio `regurgitant_fraction` |
 //! | `ca_max_diastole`, `ca_pairs_max_diastole` | the largest CA over the diastole window (the surface measure and the paper's pair count), cm² |
 //! | `ca_leaflets_min_diastole` | per leaflet, its smallest CA over the diastole window (positive: every leaflet seals throughout) |
@@ -146,7 +146,7 @@ pub struct CycleFigures {
     pub t_open: Option<f64>,
     /// Closing time (forward flow ends), s.
     pub t_close: Option<f64>,
-    /// First time after the peak with the leaflets in contact, s.
+    /// First time after the peak with CA past half its diastolic maximum, s.
     pub t_sealed: Option<f64>,
     /// Forward volume, mL.
     pub forward_volume: f64,
@@ -229,9 +229,6 @@ impl CycleFigures {
             f.eoa_peak_steps = band.len();
             f.eoa_at_peak_flow = e.get(k_peak).copied();
         }
-        if let Some(ca) = s.ca {
-            f.t_sealed = (k_peak..ca.len()).find(|&k| ca[k] > 0.0).map(t);
-        }
         let [d0, d1] = spec.diastole();
         let in_diastole = |k: usize| (d0..=d1).contains(&t(k));
         let max_over = |x: &[f64]| {
@@ -242,6 +239,9 @@ impl CycleFigures {
         };
         f.ca_max_diastole = s.ca.and_then(max_over);
         f.ca_pairs_max_diastole = s.ca_pairs.and_then(max_over);
+        if let (Some(ca), Some(top)) = (s.ca, f.ca_max_diastole) {
+            f.t_sealed = (k_peak..ca.len()).find(|&k| ca[k] > 0.5 * top).map(t);
+        }
         f.ca_leaflets_min_diastole = s
             .leaflets
             .iter()

@@ -237,6 +237,18 @@ impl Tessellation {
         t
     }
 
+    /// The tessellation of `mp` with `n` subdivisions per element edge ([`volume`](Self::volume))
+    /// and its points' reference positions (points × 3), what an [`XdmfWriter`] is created
+    /// with.
+    pub fn volume_with_geometry(mp: &Multipatch, n: usize) -> (Self, Vec<f64>) {
+        let tess = Self::volume(mp, n);
+        let (pts, _) = mp.global_points();
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let mut geom = Vec::new();
+        tess.sample(&flat, 3, &mut geom);
+        (tess, geom)
+    }
+
     /// Number of sample points.
     pub fn num_points(&self) -> usize {
         self.row_ptr.len() - 1

@@ -21,8 +21,9 @@ const CASE: &str = "valve-cycle";
 const PAPER_EOA: f64 = 3.92;
 const PAPER_CA: f64 = 4.54;
 
-/// The lumen's mass balance over the run: the largest |inflow + outflow| over the largest flow.
-fn mass_balance(sum: &Summary) -> Result<(f64, f64), String> {
+/// The lumen's mass balance over a rigid-wall run: the largest |inflow + outflow| (outward)
+/// over its steps, relative to the largest face flow; and that flow.
+pub(super) fn mass_balance(sum: &Summary) -> Result<(f64, f64), String> {
     let (qi, qo) = (
         series(sum, "fluid.inlet_flow_rate")?,
         series(sum, "fluid.outlet_flow_rate")?,

@@ -38,15 +38,7 @@ fn mean_last(v: &[f64], n: usize) -> f64 {
 
 /// The rows both runs share: the lumen's mass balance and the block passes.
 fn common_rows(tag: &str, sum: &Summary, passes: f64, guard: f64) -> Result<Vec<Row>, String> {
-    let (qi, qo) = (
-        series(sum, "fluid.inlet_flow_rate")?,
-        series(sum, "fluid.outlet_flow_rate")?,
-    );
-    let scale = qi.iter().chain(qo).fold(0.0_f64, |m, q| m.max(q.abs()));
-    let worst = qi
-        .iter()
-        .zip(qo)
-        .fold(0.0_f64, |m, (a, b)| m.max((a + b).abs()));
+    let (balance, scale) = super::cycle::mass_balance(sum)?;
     Ok(vec![
         Row::new(
             CASE,
@@ -54,7 +46,7 @@ fn common_rows(tag: &str, sum: &Summary, passes: f64, guard: f64) -> Result<Vec<
                 "{tag}: inflow + outflow (outward) at every step / the largest of them \
                  ({scale:.4} cm³/s)"
             ),
-            worst / scale.max(f64::MIN_POSITIVE),
+            balance,
             0.0,
             1e-5,
         )

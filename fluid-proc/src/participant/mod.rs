@@ -770,13 +770,7 @@ impl FluidParticipant {
 
     /// The sample points of `fluid.h5` (2 per element edge) and their reference positions.
     fn volume_tessellation(&self) -> (Tessellation, Vec<f64>) {
-        let s = self.solver.as_ref().expect("initialized");
-        let tess = Tessellation::volume(s.mesh(), 2);
-        let (pts, _) = s.mesh().global_points();
-        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
-        let mut geom = Vec::new();
-        tess.sample(&flat, 3, &mut geom);
-        (tess, geom)
+        Tessellation::volume_with_geometry(self.solver.as_ref().expect("initialized").mesh(), 2)
     }
 
     /// The sample points of `fluid_wss.h5` on the `wss` faces and their positions.
