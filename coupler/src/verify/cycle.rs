@@ -60,16 +60,16 @@ fn unsealed_fraction(sum: &Summary, case: &Case) -> Result<f64, String> {
     Ok(open as f64 / steps.len() as f64)
 }
 
-/// `valve-cycle`: full, the demo's whole cycle (about 1.5 h on two cores); quick, its first
-/// three steps.
+/// `valve-cycle`: full, the demo's whole cycle (344 steps, hours on two cores); quick, its
+/// first three steps (about a minute).
 pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     let mut case = Case::load(&s.cases.join("../valve/demo.toml")).map_err(|e| e.to_string())?;
     let mut rows = Vec::new();
     if quick {
         case.time.steps = Some(3);
         let sum = ok(s.run(&case, "valve-cycle-quick"))?;
-        // Reached: balance 3.4e-6 (the coarse lumen's; M0's opening case 7.4e-8), 9.7 passes
-        // per step (11, 10, 8).
+        // Reached: balance 1.5e-6 (the coarse lumen's; M0's opening case 7.4e-8), 7 passes
+        // per step (9, 7, 5).
         let (balance, scale) = mass_balance(&sum)?;
         rows.push(
             Row::new(
@@ -82,13 +82,13 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
                 0.0,
                 1e-5,
             )
-            .guard(1e-5),
+            .guard(5e-6),
         );
         rows.push(Row::at_most(
             CASE,
             "3 steps: coupling passes per step (IQN-ILS on the leaflets' qp_velocity)",
             sum.mean_iterations,
-            12.0,
+            10.0,
         ));
         let f = sum.cycle.clone().unwrap_or_default();
         rows.push(Row::reported(
