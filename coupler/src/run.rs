@@ -247,6 +247,38 @@ impl Engine<'_> {
     }
 }
 
+/// `results.xdmf` in `out`: every XDMF series the participants wrote there (the fluid's times
+/// first, then the wall's and the leaflets', then the rest by name) as one temporal
+/// collection ([`iga::output::write_collection`]).
+///
+/// # Errors
+/// A series that cannot be read, or the file that cannot be written.
+pub fn results_collection(out: &Path) -> Result<Option<PathBuf>, iga::IgaError> {
+    let mut stems: Vec<String> = std::fs::read_dir(out)
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .filter_map(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    name.strip_suffix(".xdmf").map(str::to_owned)
+                })
+                .filter(|s| s != RESULTS_STEM)
+                .collect()
+        })
+        .unwrap_or_default();
+    let rank = |s: &str| match s {
+        "fluid" => 0,
+        "artery" => 1,
+        "shell" => 2,
+        _ => 3,
+    };
+    stems.sort_by(|a, b| rank(a).cmp(&rank(b)).then(a.cmp(b)));
+    let refs: Vec<&str> = stems.iter().map(String::as_str).collect();
+    iga::output::write_collection(out, &refs, &format!("{RESULTS_STEM}.xdmf"))
+}
+
+/// The stem of the results collection.
+const RESULTS_STEM: &str = "results";
+
 /// The last complete checkpoint in `out` and its directory, checked against `case`.
 ///
 /// # Errors
@@ -373,6 +405,11 @@ pub fn run_case(
         .unwrap_or(0);
     engine.update_cycle();
     let plotted = engine.plot_cycle();
+    // The participants' series as one ParaView collection (every exit path: they are
+    // complete up to the last output written).
+    if let Err(e) = results_collection(&opts.out_dir) {
+        eprintln!("valsalva: results.xdmf not written: {e}");
+    }
     let result = result.and(plotted);
     match result {
         Ok(()) => {

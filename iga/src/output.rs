@@ -609,6 +609,95 @@ impl XdmfWriter {
     }
 }
 
+/// Writes `<dir>/<name>`, one XDMF temporal collection of the series `<dir>/<stem>.xdmf`
+/// (each written by an [`XdmfWriter`]; absent ones skipped) in which every output time of the
+/// first series is a spatial collection of every series' grid at that time (those without
+/// one there are left out of it): the fluid, the wall and the leaflets open in ParaView as one
+/// multiblock data set over time. The grids point at the series' own HDF5 files. Returns the
+/// file written, or `None` when no series exists.
+///
+/// # Errors
+/// [`IgaError::Output`] naming the file that cannot be read or written.
+pub fn write_collection(
+    dir: &Path,
+    stems: &[&str],
+    name: &str,
+) -> Result<Option<PathBuf>, IgaError> {
+    let io = |p: &Path| {
+        let p = p.display().to_string();
+        move |e: std::io::Error| IgaError::Output {
+            path: p.clone(),
+            detail: e.to_string(),
+        }
+    };
+    // (stem, [(time, grid text without its Time)]).
+    let mut series: Vec<(String, Vec<(f64, String)>)> = Vec::new();
+    for stem in stems {
+        let path = dir.join(format!("{stem}.xdmf"));
+        if !path.is_file() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let mut grids = Vec::new();
+        let open = "      <Grid Name=\"mesh_";
+        let close = "      </Grid>\n";
+        let mut rest = text.as_str();
+        while let Some(a) = rest.find(open) {
+            let block = &rest[a..];
+            let Some(b) = block.find(close) else { break };
+            let grid = &block[..b + close.len()];
+            rest = &block[b + close.len()..];
+            let time = grid
+                .split("<Time Value=\"")
+                .nth(1)
+                .and_then(|t| t.split('"').next())
+                .and_then(|t| t.parse::<f64>().ok())
+                .ok_or_else(|| IgaError::Output {
+                    path: path.display().to_string(),
+                    detail: "a grid without its time".into(),
+                })?;
+            let body: String = grid
+                .lines()
+                .filter(|l| !l.trim_start().starts_with("<Time "))
+                .skip(1)
+                .map(|l| format!("  {l}\n"))
+                .collect();
+            grids.push((
+                time,
+                format!("        <Grid Name=\"{stem}\" GridType=\"Uniform\">\n{body}"),
+            ));
+        }
+        series.push(((*stem).to_owned(), grids));
+    }
+    let Some((_, first)) = series.first() else {
+        return Ok(None);
+    };
+    let mut x = String::from(
+        "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n  <Domain>\n    <Grid Name=\"results\" GridType=\"Collection\" CollectionType=\"Temporal\">\n",
+    );
+    for (k, (t, _)) in first.iter().enumerate() {
+        let _ = writeln!(
+            x,
+            "      <Grid Name=\"t_{k}\" GridType=\"Collection\" CollectionType=\"Spatial\">\n        <Time Value=\"{t:e}\"/>"
+        );
+        for (_, grids) in &series {
+            if let Some((_, g)) = grids
+                .iter()
+                .find(|(s, _)| (s - t).abs() <= 1e-9 * t.abs().max(1.0))
+            {
+                x.push_str(g);
+            }
+        }
+        x.push_str("      </Grid>\n");
+    }
+    x.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
+    let path = dir.join(name);
+    let tmp = path.with_extension("xdmf.tmp");
+    std::fs::write(&tmp, x).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io(&path))?;
+    Ok(Some(path))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -667,6 +756,47 @@ mod tests {
         assert_eq!(index("whole").replace("whole.h5", "cut.h5"), index("cut"));
         // No file: nothing to reopen.
         assert!(XdmfWriter::reopen(&dir, "absent", 0.2).unwrap().is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_collection_holds_every_series_at_each_time_of_the_first() {
+        let dir = std::env::temp_dir().join(format!("xdmf-collection-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let geom = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+        let mut a = XdmfWriter::create(&dir, "fluid", &quad(), &geom).unwrap();
+        let mut b = XdmfWriter::create(&dir, "shell", &quad(), &geom).unwrap();
+        for k in 0..3 {
+            let t = f64::from(k) * 0.1;
+            a.write_step(t, None, &[("pressure", 1, &[t; 4])]).unwrap();
+            // The shell writes every other time only.
+            if k != 1 {
+                b.write_step(t, Some(&geom), &[("displacement", 3, &[t; 12])])
+                    .unwrap();
+            }
+        }
+        let path = write_collection(&dir, &["fluid", "artery", "shell"], "results.xdmf")
+            .unwrap()
+            .unwrap();
+        let x = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(x.matches("CollectionType=\"Spatial\"").count(), 3);
+        assert_eq!(x.matches("<Grid Name=\"fluid\"").count(), 3);
+        assert_eq!(x.matches("<Grid Name=\"shell\"").count(), 2);
+        assert_eq!(
+            x.matches("<Time ").count(),
+            3,
+            "one time per spatial collection"
+        );
+        assert!(x.contains("shell.h5:/fields/displacement/000001"));
+        assert!(x.contains("fluid.h5:/fields/pressure/000002"));
+        // Balanced: every opened grid closed.
+        assert_eq!(x.matches("<Grid ").count(), x.matches("</Grid>").count());
+        assert!(
+            write_collection(&dir, &["absent"], "none.xdmf")
+                .unwrap()
+                .is_none()
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

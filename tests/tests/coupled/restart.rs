@@ -188,3 +188,31 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
     assert!(e.contains("participant[0].params.viscosity"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `results.xdmf` opens in ParaView 5.11 (Debian's `paraview`, `pvpython`) as one temporal
+/// collection holding the fluid and the shell at every output time
+/// (`tests/paraview/open_results.py`). Ignored: it needs ParaView (`apt-get install
+/// paraview`); run with `cargo test -p valsalva-tests --test coupled -- --ignored paraview`.
+#[test]
+#[ignore = "needs ParaView's pvpython"]
+fn results_xdmf_opens_in_paraview_as_one_collection() {
+    let dir = scratch("paraview");
+    let case = dir.join("case.toml");
+    std::fs::write(&case, case_text().replace("steps = 8", "steps = 4")).unwrap();
+    let out = dir.join("out");
+    let mut a = start(&case, &out, false);
+    let (st, _) = wait_exit(&mut a, Duration::from_secs(600)).expect("the run ends");
+    assert!(st.success());
+    let o = std::process::Command::new("pvpython")
+        .arg(repo().join("tests/paraview/open_results.py"))
+        .arg(out.join("results.xdmf"))
+        .args(["fluid", "shell"])
+        .output()
+        .expect("pvpython (apt-get install paraview)");
+    let text = String::from_utf8_lossy(&o.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{text}");
+    // Outputs at t = 0 and every 2 steps of 4.
+    assert!(text.contains("times 3:"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
