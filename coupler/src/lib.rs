@@ -29,9 +29,10 @@
 //! participant writes its state (`Down::WriteCheckpoint`) and the coupler its own beside
 //! them; `valsalva run --resume` reads them back and continues, bit for bit.
 //!
-//! The coupler depends on `protocol` and `timeint`, and on `stubs` to validate stub
+//! The coupler depends on `protocol` and `timeint`, on `stubs` to validate stub
 //! parameters before any process starts and for the closed-form references of its
-//! verification (the spring chain's modal solution, the tube's and the two masses' data); it
+//! verification (the spring chain's modal solution, the tube's and the two masses' data), on
+//! `geometry` for designs and on `iga` for the XDMF series it gathers into `results.xdmf`; it
 //! never links a physics solver. Its verification runs stub participants, not the physics.
 //!
 //! ## Example

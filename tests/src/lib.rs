@@ -290,7 +290,11 @@ mod architecture {
             allowed(s, &["protocol", "timeint", "iga", "geometry"]);
         }
         allowed("stubs", &["protocol", "timeint"]);
-        // The coupler never links a physics solver.
-        allowed("coupler", &["protocol", "timeint", "stubs", "geometry"]);
+        // The coupler never links a physics solver (the spline core's XDMF series it reads for
+        // the run's results.xdmf).
+        allowed(
+            "coupler",
+            &["protocol", "timeint", "stubs", "geometry", "iga"],
+        );
     }
 }
