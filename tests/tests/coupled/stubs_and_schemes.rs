@@ -81,7 +81,8 @@ checkpoint_every = 20
     }
     assert!(worst < 1e-14, "worst relative error {worst}");
     // The coupler's checkpoint after the last step holds what the history recorded last.
-    let c = coupler::checkpoint::Checkpoint::read(&out.join(coupler::checkpoint::FILE)).unwrap();
+    let dir = coupler::checkpoint::latest(&out).expect("a checkpoint");
+    let c = coupler::checkpoint::Checkpoint::read(&dir.join(coupler::checkpoint::FILE)).unwrap();
     assert_eq!((c.step, c.case.as_str()), (49, "prescribed-tube-law"));
     assert!((c.t - 0.5).abs() < 1e-15, "{}", c.t);
     let a = c.fields.iter().find(|f| f.name == "area").unwrap();
