@@ -84,12 +84,59 @@ pub struct Case {
     /// The valve over a cardiac cycle (`[cycle]`): the figures read off the run's series
     /// into `summary.json`'s `cycle`, and `cycle.png` ([`crate::cycle`]).
     pub cycle: Option<crate::cycle::CycleSpec>,
+    /// The artery's prestress S₀ computed inside the run (`[prestress]`, [`PrestressSpec`]):
+    /// the rigid-wall flow first, then S₀ for its lumen traction, then the run with it
+    /// ([`crate::prestress::prepare`]).
+    pub prestress: Option<PrestressSpec>,
+    /// The case as given, before [`build_design`](Self::build_design) and
+    /// [`crate::prestress::prepare`] resolved its files (not in the file): what a checkpoint
+    /// keeps and a resumed run is compared with ([`freeze_as_given`](Self::freeze_as_given)).
+    #[serde(skip)]
+    pub as_given: Option<toml::Value>,
     /// Directory of the case file (not in the file).
     #[serde(skip)]
     pub dir: PathBuf,
     /// The case file (not in the file).
     #[serde(skip)]
     pub file: PathBuf,
+}
+
+/// `[prestress]`: S₀ of the artery computed inside the run, before its first step (paper
+/// §2.3.1: the imaged wall is loaded by the flow it carries). Into `<out>/prestress/`:
+/// the rigid-wall flow of `case` (its artery held at the reference, its fluid under its own
+/// loads for its own steps: `s0-rigid-flow/`), its last lumen traction
+/// (`s0-lumen_force.h5`), and S₀ for that traction (`s0.h5`), which the run's artery then
+/// reads as its `prestress`. The one command does what `valsalva prestress FLOW --from-fluid`
+/// and a run naming its file do. A resumed run reads the S₀ its first start wrote.
+///
+/// ```toml
+/// [prestress]
+/// case = "x-star-prestress.toml"   # the flow (default: this case itself), its [design] this one's
+/// artery = "artery"                # the artery participant, in both cases (default: the only one)
+/// tolerance = 1e-3                 # S₀'s fixed point: max |y| ≤ tolerance × its first (default 1e-4)
+/// max_iterations = 40              # (default 40)
+/// ```
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PrestressSpec {
+    /// The rigid-wall flow's case file, relative to this one (default: this case).
+    pub case: Option<PathBuf>,
+    /// The artery participant whose S₀ it is (default: the only one).
+    pub artery: Option<String>,
+    /// Stop S₀'s fixed point when max |y| ≤ tolerance × max |y| of its first iteration.
+    #[serde(default = "prestress_tolerance")]
+    pub tolerance: f64,
+    /// Fixed-point iterations allowed.
+    #[serde(default = "forty")]
+    pub max_iterations: usize,
+}
+
+fn prestress_tolerance() -> f64 {
+    1e-4
+}
+
+fn forty() -> usize {
+    40
 }
 
 /// `[case]`.
@@ -465,17 +512,42 @@ impl Case {
         let Some(d) = &self.design else {
             return Ok(None);
         };
-        let geo = |e: geometry::GeometryError| match e {
-            geometry::GeometryError::Parameter { field, detail } => self.err(field, detail),
-            e => self.err("design", e.to_string()),
+        let d = d.clone();
+        self.freeze_as_given();
+        let built = {
+            let geo = |e: geometry::GeometryError| match e {
+                geometry::GeometryError::Parameter { field, detail } => self.err(field, detail),
+                e => self.err("design", e.to_string()),
+            };
+            let built = geometry::design::build_in(&d, &self.dir).map_err(geo)?;
+            // A fresh directory: no file of an earlier design may be read by mistake.
+            if dir.exists() {
+                std::fs::remove_dir_all(dir)
+                    .map_err(|e| self.err("design", format!("{}: {e}", dir.display())))?;
+            }
+            geometry::design::write(&built, dir).map_err(geo)?;
+            built
         };
-        let built = geometry::design::build_in(d, &self.dir).map_err(geo)?;
-        // A fresh directory: no file of an earlier design may be read by mistake.
-        if dir.exists() {
-            std::fs::remove_dir_all(dir)
-                .map_err(|e| self.err("design", format!("{}: {e}", dir.display())))?;
+        self.use_design(dir)?;
+        Ok(Some(built))
+    }
+
+    /// Keeps the case as it is now as the case as given ([`Case::as_given`]), unless it is
+    /// kept already: called before a run resolves its files.
+    pub fn freeze_as_given(&mut self) {
+        if self.as_given.is_none() {
+            self.as_given = toml::Value::try_from(&*self).ok();
         }
-        geometry::design::write(&built, dir).map_err(geo)?;
+    }
+
+    /// Points every participant parameter `"$design/NAME"` at `dir/NAME`, a design built
+    /// already (by [`build_design`](Self::build_design) of this case or of another with the
+    /// same `[design]`); the case then holds no `[design]`.
+    ///
+    /// # Errors
+    /// [`CaseError`] naming the parameter whose file `dir` does not hold.
+    pub fn use_design(&mut self, dir: &Path) -> Result<(), CaseError> {
+        self.freeze_as_given();
         let abs = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
         /// Points `"$design/NAME"` at `dir/NAME`; returns the first that names no file.
         fn point(v: &mut toml::Value, dir: &Path) -> Option<String> {
@@ -516,7 +588,7 @@ impl Case {
             }
         }
         self.design = None;
-        Ok(Some(built))
+        Ok(())
     }
 
     /// Refuses a participant parameter that still names a `"$design/…"` file (before
@@ -631,6 +703,35 @@ impl Case {
         }
         if let Some(c) = &self.cycle {
             c.validate().map_err(|m| self.err("cycle", m))?;
+        }
+        if let Some(p) = &self.prestress {
+            if !(p.tolerance.is_finite() && p.tolerance > 0.0 && p.tolerance < 1.0) {
+                return Err(self.err(
+                    "prestress.tolerance",
+                    format!("{}: must be in (0, 1)", p.tolerance),
+                ));
+            }
+            if p.max_iterations == 0 {
+                return Err(self.err("prestress.max_iterations", "must be at least 1"));
+            }
+            if let Some(c) = &p.case
+                && !self.dir.join(c).is_file()
+            {
+                return Err(self.err(
+                    "prestress.case",
+                    format!("{}: no such file", self.dir.join(c).display()),
+                ));
+            }
+            if let Some(i) = self.participant.iter().position(|q| {
+                q.role == "artery"
+                    && p.artery.as_ref().is_none_or(|a| *a == q.name)
+                    && q.params.contains_key("prestress")
+            }) {
+                return Err(self.err(
+                    format!("participant[{i}].params.prestress"),
+                    "the case's [prestress] computes S₀ inside the run: name no file as well",
+                ));
+            }
         }
         for (name, v) in [
             ("run.timeout", self.run.timeout),

@@ -91,9 +91,13 @@ pub struct Checkpoint {
     pub history_records: u64,
 }
 
-/// The case's text as a checkpoint keeps it.
+/// The case's text as a checkpoint keeps it: the case as given ([`Case::as_given`]: before
+/// its design was built and its prestress computed, so that a resumed run is compared before
+/// either is done again), without `time.steps` and `time.end`.
 fn case_text(case: &Case) -> String {
-    let mut v = toml::Value::try_from(case).unwrap_or(toml::Value::Table(Default::default()));
+    let mut v = case.as_given.clone().unwrap_or_else(|| {
+        toml::Value::try_from(case).unwrap_or(toml::Value::Table(Default::default()))
+    });
     if let Some(t) = v.get_mut("time").and_then(toml::Value::as_table_mut) {
         t.remove("steps");
         t.remove("end");
@@ -419,6 +423,29 @@ mod tests {
         old.program = "0.0.1".into();
         let e = old.check_against(&case()).unwrap_err().to_string();
         assert!(e.contains("valsalva 0.0.1"), "{e}");
+    }
+
+    /// The run keeps the case as given (its `[design]`, `"$design/…"` parameters), and
+    /// `--resume` compares the case file as loaded, before the design is built again.
+    #[test]
+    fn a_checkpoint_of_a_built_design_is_this_case_as_loaded() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/valve/demo.toml");
+        let loaded = Case::load(&path).unwrap();
+        let mut built = loaded.clone();
+        let dir = std::env::temp_dir().join(format!("ckpt-design-{}", std::process::id()));
+        built.build_design(&dir).unwrap();
+        assert!(built.design.is_none() && built.as_given.is_some());
+        let c = Checkpoint::take(&built, 10, 0.025, 0.0, &[], &Summary::default(), 10);
+        c.check_against(&loaded).unwrap();
+        // … and once more after a second build (a resumed run's).
+        let mut again = loaded.clone();
+        again.build_design(&dir).unwrap();
+        c.check_against(&again).unwrap();
+        let mut edited = loaded.clone();
+        edited.design.as_mut().unwrap().x1 = 0.06;
+        let e = c.check_against(&edited).unwrap_err().to_string();
+        assert!(e.contains("`design.x1` is 0.05 there, 0.06 here"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

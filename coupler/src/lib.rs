@@ -27,7 +27,13 @@
 //!
 //! Checkpoint and restart ([`checkpoint`]): every `output.checkpoint_every` steps each
 //! participant writes its state (`Down::WriteCheckpoint`) and the coupler its own beside
-//! them; `valsalva run --resume` reads them back and continues, bit for bit.
+//! them; `valsalva run --resume` reads them back and continues, bit for bit. The checkpoint
+//! keeps the case as given (before its design was built), which a resumed run is compared
+//! with, naming the first entry that differs.
+//!
+//! Before any process starts, [`run::prepare`] builds the case's `[design]` into
+//! `<out>/design/` and computes its `[prestress]` ([`prestress::prepare`]: the rigid-wall
+//! flow, then S₀ by `artery-proc prestress`) into `<out>/prestress/`.
 //!
 //! The coupler depends on `protocol` and `timeint`, on `stubs` to validate stub
 //! parameters before any process starts and for the closed-form references of its

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coupler::case::Case;
+use coupler::prestress::{Load, S0Params, compute_s0};
 use coupler::run::{self, RunOptions};
 use coupler::supervisor::ProcessLauncher;
 
@@ -306,31 +307,27 @@ fn main() -> ExitCode {
                 .map_err(coupler::CouplerError::from)
                 .and_then(|c| {
                     let i = coupler::check::find_participant(&c, "artery", participant.as_deref())?;
-                    let mut args = vec!["prestress".to_string()];
-                    match (pressure, &traction) {
-                        (Some(p), _) => args.extend(["--pressure-mmhg".into(), p.to_string()]),
-                        (None, Some(t)) => {
-                            args.extend(["--traction".into(), t.display().to_string()])
-                        }
+                    let load = match (pressure, traction) {
+                        (Some(p), _) => Load::Pressure(p),
+                        (None, Some(t)) => Load::Traction(t),
                         (None, None) => {
                             debug_assert!(from_fluid, "clap requires one load");
-                            let t = rigid_flow(&c, i, &out, &mut launcher)?;
-                            args.extend(["--traction".into(), t.display().to_string()])
+                            Load::FromFluid
                         }
-                    }
-                    args.extend([
-                        "--out".into(),
-                        out.display().to_string(),
-                        "--tolerance".into(),
-                        tolerance.to_string(),
-                        "--max-iterations".into(),
-                        max_iterations.to_string(),
-                    ]);
-                    coupler::check::participant_tool(&c, &launcher, i, &args)
+                    };
+                    let params = S0Params {
+                        tolerance,
+                        max_iterations,
+                    };
+                    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+                    compute_s0(&c, i, &load, &out, params, &mut launcher, progress)
                 });
             match r {
-                Ok(st) if st.success() => ExitCode::SUCCESS,
-                Ok(_) => ExitCode::FAILURE,
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e @ coupler::CouplerError::Reported { .. }) => {
+                    eprintln!("valsalva: error: {}: {e}", case.display());
+                    ExitCode::FAILURE
+                }
                 Err(e) => {
                     eprintln!("valsalva: error: {}: {e}", case.display());
                     ExitCode::from(2)
@@ -366,42 +363,6 @@ fn main() -> ExitCode {
         ),
         Cmd::BenchPeer { args } => coupler::bench::peer(&args),
     }
-}
-
-/// `valsalva prestress --from-fluid`: the rigid-wall flow run of the case and its traction
-/// file, named after `out`.
-fn rigid_flow(
-    case: &Case,
-    artery: usize,
-    out: &std::path::Path,
-    launcher: &mut ProcessLauncher,
-) -> Result<PathBuf, coupler::CouplerError> {
-    let stem = out.with_extension("");
-    let stem = stem.display();
-    let run_dir = PathBuf::from(format!("{stem}-rigid-flow"));
-    let traction = PathBuf::from(format!("{stem}-lumen_force.h5"));
-    eprintln!(
-        "valsalva prestress: the rigid-wall flow ({} steps of {} s) into {}",
-        case.time.n_steps(),
-        case.time.dt,
-        run_dir.display()
-    );
-    let flow = coupler::prestress::rigid_wall_traction(
-        case,
-        artery,
-        &run_dir,
-        &traction,
-        launcher,
-        std::io::IsTerminal::is_terminal(&std::io::stderr()),
-    )?;
-    let [fx, fy, fz] = flow.resultant;
-    eprintln!(
-        "valsalva prestress: lumen traction of step {} ({} nodes, resultant ({fx:.4e}, {fy:.4e}, {fz:.4e}) dyn) in {}",
-        flow.summary.steps,
-        flow.nodes,
-        traction.display()
-    );
-    Ok(traction)
 }
 
 /// `valsalva design`: builds, checks and writes a design; prints its metrics.

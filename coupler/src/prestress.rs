@@ -1,4 +1,4 @@
-//! The fluid traction for the prestress: `valsalva prestress CASE --from-fluid`.
+//! The artery's prestress S₀: `valsalva prestress CASE`, and inside a run (`[prestress]`).
 //!
 //! The imaged configuration of the wall is loaded by the flow it carries (paper §2.3.1): its
 //! prestress S₀ balances the lumen traction h̃_f of that flow in the reference configuration
@@ -15,16 +15,221 @@
 //! (127 mmHg) at the inlet and the resistance outlet −(p₀ + RQ)n, so a prestress case holds
 //! those constant and runs long enough for the flow to settle (a few of the outlet's time
 //! constants ρL/(A R)).
+//!
+//! [`compute_s0`] is the one path from a load to S₀ (a uniform pressure, a traction file, or
+//! the rigid-wall flow): `valsalva prestress` calls it, and so does [`prepare`], which a run
+//! with a `[prestress]` table ([`crate::case::PrestressSpec`]) calls before its first step,
+//! so that the paper's setup is one command.
 
 use std::path::{Path, PathBuf};
 
 use protocol::message::history;
 
 use crate::case::{Case, Producer};
+use crate::check::{find_participant, participant_tool};
 use crate::error::CouplerError;
 use crate::output::Summary;
 use crate::run::{RunOptions, run_case};
-use crate::supervisor::Launcher;
+use crate::supervisor::{Launcher, ProcessLauncher};
+
+/// The load the prestress S₀ balances.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Load {
+    /// A uniform lumen pressure, mmHg.
+    Pressure(f64),
+    /// A traction file (`/lumen_force`, lumen nodes × 3, dyn).
+    Traction(PathBuf),
+    /// The lumen traction of the case's own rigid-wall flow ([`rigid_wall_traction`]).
+    FromFluid,
+}
+
+/// How S₀'s fixed point is run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct S0Params {
+    /// Stop when max |y| ≤ tolerance × max |y| of the first iteration.
+    pub tolerance: f64,
+    /// Iterations allowed.
+    pub max_iterations: usize,
+}
+
+/// S₀ of participant `artery` of `case` (a built case: no `"$design/…"` left) for `load`,
+/// written to `out` by the artery program (`artery-proc prestress`). With [`Load::FromFluid`]
+/// the rigid-wall flow runs first into `<out stem>-rigid-flow/`, its traction into
+/// `<out stem>-lumen_force.h5`; what it gave is returned.
+///
+/// # Errors
+/// The rigid-wall run's error, or [`CouplerError::Reported`] when the artery program fails
+/// (its message on stderr).
+pub fn compute_s0(
+    case: &Case,
+    artery: usize,
+    load: &Load,
+    out: &Path,
+    params: S0Params,
+    launcher: &mut ProcessLauncher,
+    progress: bool,
+) -> Result<Option<RigidFlow>, CouplerError> {
+    let mut args = vec!["prestress".to_string()];
+    let mut flow = None;
+    match load {
+        Load::Pressure(p) => args.extend(["--pressure-mmhg".into(), p.to_string()]),
+        Load::Traction(t) => args.extend(["--traction".into(), t.display().to_string()]),
+        Load::FromFluid => {
+            let stem = out.with_extension("");
+            let stem = stem.display();
+            let run_dir = PathBuf::from(format!("{stem}-rigid-flow"));
+            let traction = PathBuf::from(format!("{stem}-lumen_force.h5"));
+            eprintln!(
+                "valsalva prestress: the rigid-wall flow ({} steps of {} s) into {}",
+                case.time.n_steps(),
+                case.time.dt,
+                run_dir.display()
+            );
+            let f = rigid_wall_traction(case, artery, &run_dir, &traction, launcher, progress)?;
+            let [fx, fy, fz] = f.resultant;
+            eprintln!(
+                "valsalva prestress: lumen traction of step {} ({} nodes, resultant ({fx:.4e}, \
+                 {fy:.4e}, {fz:.4e}) dyn) in {}",
+                f.summary.steps,
+                f.nodes,
+                traction.display()
+            );
+            args.extend(["--traction".into(), traction.display().to_string()]);
+            flow = Some(f);
+        }
+    }
+    args.extend([
+        "--out".into(),
+        out.display().to_string(),
+        "--tolerance".into(),
+        params.tolerance.to_string(),
+        "--max-iterations".into(),
+        params.max_iterations.to_string(),
+    ]);
+    let status = participant_tool(case, launcher, artery, &args)?;
+    if !status.success() {
+        return Err(CouplerError::Reported {
+            participant: case.participant[artery].name.clone(),
+            stage: "the prestress S₀".into(),
+            message: format!(
+                "the artery program's `prestress` ended with {status} (its message is above)"
+            ),
+        });
+    }
+    Ok(flow)
+}
+
+/// The directory of a run's own prestress, and its S₀ file there.
+pub const DIR: &str = "prestress";
+/// S₀ in [`DIR`].
+pub const FILE: &str = "s0.h5";
+
+/// A run's `[prestress]` ([`crate::case::PrestressSpec`]), before its first step: loads the
+/// flow case (this case's file by default), points its `"$design/…"` files at this run's
+/// built design `<out_dir>/design` (its `[design]`, if any, must be this case's), computes S₀
+/// into `<out_dir>/prestress/s0.h5` by [`compute_s0`] with [`Load::FromFluid`], and names it
+/// as the artery's `prestress`; the case then holds no `[prestress]` (its
+/// [`Case::as_given`] does). A resumed run (`resume`) reads the S₀ of its first start (a
+/// checkpoint exists only after it was written). Returns the S₀ file, or `None` without a
+/// `[prestress]`.
+///
+/// # Errors
+/// [`CouplerError::Case`] naming the table's entry at fault (the flow case, the artery, a
+/// design that differs), or [`compute_s0`]'s.
+pub fn prepare(
+    case: &mut Case,
+    out_dir: &Path,
+    launcher: &mut ProcessLauncher,
+    resume: bool,
+    progress: bool,
+) -> Result<Option<PathBuf>, CouplerError> {
+    let Some(spec) = case.prestress.clone() else {
+        return Ok(None);
+    };
+    let bad = |field: &str, message: String| crate::case::CaseError {
+        file: case.file.clone(),
+        field: field.into(),
+        message,
+    };
+    let artery = find_participant(case, "artery", spec.artery.as_deref())
+        .map_err(|e| bad("prestress.artery", e.to_string()))?;
+    let dir = std::path::absolute(out_dir.join(DIR)).unwrap_or_else(|_| out_dir.join(DIR));
+    let s0 = dir.join(FILE);
+    if !(resume && s0.is_file()) {
+        // This case itself (as built: its design's files resolved), or another file whose
+        // design, if it has one, is this case's.
+        let (mut flow, flow_file) = match &spec.case {
+            None => (case.clone(), case.file.clone()),
+            Some(c) => {
+                let file = case.dir.join(c);
+                let mut flow =
+                    Case::load(&file).map_err(|e| bad("prestress.case", e.to_string()))?;
+                let given = case
+                    .as_given
+                    .as_ref()
+                    .and_then(|v| v.get("design"))
+                    .cloned()
+                    .or_else(|| {
+                        case.design
+                            .as_ref()
+                            .and_then(|d| toml::Value::try_from(d).ok())
+                    });
+                let theirs = flow
+                    .design
+                    .as_ref()
+                    .and_then(|d| toml::Value::try_from(d).ok());
+                if theirs.is_some() && theirs != given {
+                    return Err(bad(
+                        "prestress.case",
+                        format!(
+                            "{}: its [design] differs from this case's (the prestress is of \
+                             this case's wall: give the same [design], or none)",
+                            file.display()
+                        ),
+                    )
+                    .into());
+                }
+                if theirs.is_some() {
+                    flow.use_design(&out_dir.join("design"))?;
+                }
+                (flow, file)
+            }
+        };
+        flow.prestress = None;
+        flow.validate()?;
+        let fa = find_participant(&flow, "artery", spec.artery.as_deref())
+            .map_err(|e| bad("prestress.case", format!("{}: {e}", flow_file.display())))?;
+        std::fs::create_dir_all(&dir).map_err(|e| CouplerError::Output {
+            path: dir.display().to_string(),
+            detail: e.to_string(),
+        })?;
+        let _ = std::fs::remove_file(&s0);
+        compute_s0(
+            &flow,
+            fa,
+            &Load::FromFluid,
+            &s0,
+            S0Params {
+                tolerance: spec.tolerance,
+                max_iterations: spec.max_iterations,
+            },
+            launcher,
+            progress,
+        )?;
+    } else {
+        eprintln!(
+            "valsalva: the prestress S₀ of the first start: {}",
+            s0.display()
+        );
+    }
+    case.freeze_as_given();
+    case.participant[artery].params.insert(
+        "prestress".into(),
+        toml::Value::String(s0.display().to_string()),
+    );
+    case.prestress = None;
+    Ok(Some(s0))
+}
 
 /// What the rigid-wall run gave.
 #[derive(Clone, Debug)]
@@ -179,6 +384,32 @@ pub fn rigid_wall_traction(
     })
 }
 
+/// The node count and the resultant (Σ of the nodal forces, dyn) of a traction file.
+///
+/// # Errors
+/// [`CouplerError::Output`] naming the file.
+pub fn read_traction(path: &Path) -> Result<(usize, [f64; 3]), CouplerError> {
+    let err = |e: hdf5::Error| CouplerError::Output {
+        path: path.display().to_string(),
+        detail: e.to_string(),
+    };
+    let f = hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .open(path)
+        .map_err(err)?;
+    let all: Vec<f64> = f
+        .dataset("lumen_force")
+        .and_then(|d| d.read_raw())
+        .map_err(err)?;
+    let mut resultant = [0.0; 3];
+    for node in all.chunks_exact(3) {
+        for c in 0..3 {
+            resultant[c] += node[c];
+        }
+    }
+    Ok((all.len() / 3, resultant))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,6 +434,32 @@ mod tests {
         assert_eq!(p.get("rigid"), Some(&toml::Value::Boolean(true)));
         assert!(p.get("prestress").is_none());
         assert!(rigid.output.history && rigid.output.every == 1);
+    }
+
+    #[test]
+    fn a_prestress_table_and_a_prestress_file_are_refused_together() {
+        let mut case = tube();
+        case.prestress = Some(crate::case::PrestressSpec {
+            case: None,
+            artery: None,
+            tolerance: 1e-4,
+            max_iterations: 40,
+        });
+        case.validate().unwrap();
+        let artery = case.index_of("artery").unwrap();
+        case.participant[artery]
+            .params
+            .insert("prestress".into(), toml::Value::String("s0.h5".into()));
+        let e = case.validate().unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("participant[{artery}].params.prestress"))
+                && e.contains("name no file as well"),
+            "{e}"
+        );
+        case.participant[artery].params.remove("prestress");
+        case.prestress.as_mut().unwrap().tolerance = 1.5;
+        let e = case.validate().unwrap_err().to_string();
+        assert!(e.contains("prestress.tolerance"), "{e}");
     }
 
     #[test]

@@ -604,15 +604,30 @@ pub fn run_file(
     if opts.resume {
         load_checkpoint(&case, &opts.out_dir).map_err(|e| (e, None))?;
     }
-    // The design, once, before any process starts; the participants read its files.
-    case.build_design(&opts.out_dir.join("design"))
-        .map_err(|e| (e.into(), None))?;
     // Remains of runs whose coupler was killed outright (nobody left to clean up after them).
     protocol::ipc::purge_stale_runs(&protocol::ipc::default_root());
     let mut launcher =
         crate::supervisor::ProcessLauncher::new(bin_dir, protocol::ipc::default_root());
     launcher.participant_timeout = opts.timeout.unwrap_or(case.run.timeout).max(60.0) * 2.0;
+    prepare(&mut case, opts, &mut launcher).map_err(|e| (e, None))?;
     run_case(&case, opts, &mut launcher).map_err(|(e, s)| (e, Some(s)))
+}
+
+/// What a run does before any of its processes starts: the design, once, into
+/// `<out>/design/` (the participants read its files), then the `[prestress]`, if any
+/// ([`crate::prestress::prepare`]). `valsalva run` and the verification runs both take this
+/// path.
+///
+/// # Errors
+/// The design's or the prestress's.
+pub fn prepare(
+    case: &mut Case,
+    opts: &RunOptions,
+    launcher: &mut crate::supervisor::ProcessLauncher,
+) -> Result<(), CouplerError> {
+    case.build_design(&opts.out_dir.join("design"))?;
+    crate::prestress::prepare(case, &opts.out_dir, launcher, opts.resume, opts.progress)?;
+    Ok(())
 }
 
 /// The [`Configure`] message of participant `i` of `case`.

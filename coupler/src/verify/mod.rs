@@ -61,18 +61,6 @@ impl Setup {
     /// A case with a `[design]` has it built into `out/<tag>/design` first, as `valsalva run`
     /// does.
     pub fn run(&self, case: &Case, tag: &str) -> Result<Summary, (String, Summary)> {
-        let mut built;
-        let case = if case.design.is_some() {
-            built = case.clone();
-            built
-                .build_design(&self.out.join(tag).join("design"))
-                .map_err(|e| (e.to_string(), Summary::default()))?;
-            &built
-        } else {
-            case
-        };
-        case.validate()
-            .map_err(|e| (e.to_string(), Summary::default()))?;
         let opts = RunOptions {
             out_dir: self.out.join(tag),
             run_id: None,
@@ -83,7 +71,13 @@ impl Setup {
         let mut launcher =
             ProcessLauncher::new(self.bin_dir.clone(), protocol::ipc::default_root());
         launcher.participant_timeout = 600.0;
-        run_case(case, &opts, &mut launcher).map_err(|(e, s)| (e.to_string(), s))
+        // The path of `valsalva run`: the design, the prestress, then the run.
+        let mut case = case.clone();
+        crate::run::prepare(&mut case, &opts, &mut launcher)
+            .map_err(|e| (e.to_string(), Summary::default()))?;
+        case.validate()
+            .map_err(|e| (e.to_string(), Summary::default()))?;
+        run_case(&case, &opts, &mut launcher).map_err(|(e, s)| (e.to_string(), s))
     }
 }
 

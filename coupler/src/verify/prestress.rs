@@ -1,5 +1,5 @@
-//! The prestress from the fluid (paper §2.3.1): `valsalva prestress CASE --from-fluid` on a
-//! steady flow through the elastic tube (`cases/verify/prestressed-tube.toml`) and, in the full
+//! The prestress from the fluid (paper §2.3.1), computed inside the run (`[prestress]`, the
+//! path of `valsalva prestress CASE --from-fluid` and of the paper's setup) on a steady flow through the elastic tube (`cases/verify/prestressed-tube.toml`) and, in the full
 //! check, through the M0 aortic root under the peak systolic load
 //! (`cases/fsi/aortic-root-m0.toml`), then the coupled fluid–artery run of the same case with
 //! and without S₀.
@@ -11,11 +11,9 @@
 //! regression guard; both maxima are reported.
 
 use super::{Row, Setup, ok, series};
-use crate::case::Case;
-use crate::check::{find_participant, participant_tool};
+use crate::case::{Case, PrestressSpec};
 use crate::output::Summary;
-use crate::prestress::rigid_wall_traction;
-use crate::supervisor::ProcessLauncher;
+use crate::prestress::read_traction;
 
 const CASE: &str = "prestressed-tube";
 
@@ -46,54 +44,25 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     Ok(rows)
 }
 
-/// The rigid-wall flow, S₀ to `tolerance`, and the coupled runs with and without it: the rows.
+/// The coupled runs without S₀ and with it computed inside the run (`[prestress]`: the
+/// rigid-wall flow of the case itself, S₀ to `tolerance`), as `valsalva run` does: the rows.
 fn pair(base: &Case, tag: &str, tolerance: f64, guard: f64, s: &Setup) -> Result<Vec<Row>, String> {
-    let mut base = base.clone();
-    let artery = find_participant(&base, "artery", None).map_err(|e| e.to_string())?;
-    let mut launcher = ProcessLauncher::new(s.bin_dir.clone(), protocol::ipc::default_root());
-    launcher.participant_timeout = 600.0;
-    let dir = s.out.join(format!("{tag}-prestress"));
-    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    if base.design.is_some() {
-        base.build_design(&dir.join("design"))
-            .map_err(|e| e.to_string())?;
-    }
-    let traction = dir.join("lumen_force.h5");
-    let flow = rigid_wall_traction(
-        &base,
-        artery,
-        &dir.join("rigid-flow"),
-        &traction,
-        &mut launcher,
-        false,
-    )
-    .map_err(|e| format!("the rigid-wall flow: {e}"))?;
-    let s0 = dir.join("prestress.h5");
-    let args: Vec<String> = [
-        "prestress",
-        "--traction",
-        &traction.display().to_string(),
-        "--out",
-        &s0.display().to_string(),
-        "--tolerance",
-        &tolerance.to_string(),
-        "--max-iterations",
-        "60",
-    ]
-    .iter()
-    .map(|a| (*a).to_string())
-    .collect();
-    let status = participant_tool(&base, &launcher, artery, &args).map_err(|e| e.to_string())?;
-    if !status.success() {
-        return Err(format!("artery-proc prestress failed ({status})"));
-    }
-    let plain = ok(s.run(&base, &format!("{tag}-unprestressed")))?;
+    let plain = ok(s.run(base, &format!("{tag}-unprestressed")))?;
     let mut pre = base.clone();
-    pre.participant[artery].params.insert(
-        "prestress".into(),
-        toml::Value::String(s0.display().to_string()),
-    );
-    let prestressed = ok(s.run(&pre, &format!("{tag}-prestressed")))?;
+    pre.prestress = Some(PrestressSpec {
+        case: None,
+        artery: None,
+        tolerance,
+        max_iterations: 60,
+    });
+    let pre_tag = format!("{tag}-prestressed");
+    let prestressed = ok(s.run(&pre, &pre_tag))?;
+    let traction = s
+        .out
+        .join(&pre_tag)
+        .join(crate::prestress::DIR)
+        .join("s0-lumen_force.h5");
+    let (nodes, resultant) = read_traction(&traction).map_err(|e| e.to_string())?;
     let (d0, d1) = (last_max(&plain)?, last_max(&prestressed)?);
     let steps = plain.steps;
     Ok(vec![
@@ -124,9 +93,9 @@ fn pair(base: &Case, tag: &str, tolerance: f64, guard: f64, s: &Setup) -> Result
             tag,
             format!(
                 "rigid-wall flow: axial resultant of the lumen traction on {} nodes, dyn",
-                flow.nodes
+                nodes
             ),
-            flow.resultant[2],
+            resultant[2],
             0.0,
         ),
         Row::reported(

@@ -239,6 +239,11 @@ fn bad_cases_are_refused_before_anything_starts() {
             ),
         &["params.file", "missing.h5", "no such file"],
     );
+    // A prestress flow case that is not there.
+    refused(
+        &format!("{good}\n[prestress]\ncase = \"no-such-flow.toml\"\n"),
+        &["prestress.case", "no-such-flow.toml", "no such file"],
+    );
     // An unknown stub kind.
     refused(
         &good.replace("kind = \"tube1d-solid\"", "kind = \"tube-law\""),
