@@ -21,6 +21,7 @@
 //! | `multiplier` | the semi-implicit update of the fluid–structure multiplier |
 //! | [`signals`], `progress` | stop signals; the progress display |
 //! | [`output`] | `interface.h5` and `summary.json` |
+//! | [`planes`] | a run's cutting planes: PNG frames of the through-plane velocity, and the comparison with a measured series (`valsalva compare-plane`) |
 //! | [`cycle`], `plot` | the valve's figures over a cardiac cycle (EOA, CA, volumes, times); `cycle.png` |
 //! | [`verify`] | the verification ladder (`valsalva verify`) |
 //! | [`bench`] | benchmarks: the transport (`valsalva bench transport`), the coupled valve step (`valsalva bench valve-step`) |
@@ -67,6 +68,7 @@ mod handshake;
 mod multiplier;
 pub mod output;
 mod peers;
+pub mod planes;
 mod plot;
 pub mod prestress;
 mod progress;

@@ -97,6 +97,24 @@ enum Cmd {
         #[arg(long)]
         bin_dir: Option<PathBuf>,
     },
+    /// Compare a run's velocity on a cutting plane with a measured series of it (PC-MRI):
+    /// RMS, largest and relative L² difference per measured time and over all.
+    ComparePlane {
+        /// The run's plane file (`fluid_plane_<name>.h5`), or the run's directory.
+        run: PathBuf,
+        /// The measured series: `.h5` with /times, /points (np × 3) and /velocity
+        /// (nt × np × 3), or CSV rows `t, x, y, z, u, v, w` (cm, s, cm/s).
+        measured: PathBuf,
+        /// The plane's name, when the run wrote several.
+        #[arg(long)]
+        plane: Option<String>,
+        /// Added to the measured times to give the run's, s.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        time_offset: f64,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the verification cases and compare with their references.
     Verify {
         /// Names of the checks (default: all).
@@ -342,6 +360,13 @@ fn main() -> ExitCode {
             out,
         } => coupler::verify::main(&names, quick, json, cases, &out),
         Cmd::Design { case, out } => design(case.as_deref(), &out),
+        Cmd::ComparePlane {
+            run,
+            measured,
+            plane,
+            time_offset,
+            json,
+        } => compare_plane(&run, &measured, plane.as_deref(), time_offset, json),
         Cmd::Bench {
             what,
             json,
@@ -363,6 +388,60 @@ fn main() -> ExitCode {
         ),
         Cmd::BenchPeer { args } => coupler::bench::peer(&args),
     }
+}
+
+/// `valsalva compare-plane`: the comparison's table (or JSON) on stdout.
+fn compare_plane(
+    run: &std::path::Path,
+    measured: &std::path::Path,
+    plane: Option<&str>,
+    time_offset: f64,
+    json: bool,
+) -> ExitCode {
+    use coupler::planes::{CompareParams, PlaneSeries, compare, run_plane_file};
+    let r = run_plane_file(run, plane).and_then(|file| {
+        let sim = PlaneSeries::read_run(&file)?;
+        let m = PlaneSeries::read_measured(measured)?;
+        compare(&sim, &file, &m, measured, CompareParams { time_offset })
+    });
+    let c = match r {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("valsalva compare-plane: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c).unwrap_or_default());
+        return ExitCode::SUCCESS;
+    }
+    println!(
+        "{} against {}: {} measured points on the run's {} × {} grid (h = {:.4} cm), {} off it; {} measured times, {} outside the run's",
+        c.run.display(),
+        c.measured.display(),
+        c.points_compared,
+        c.grid.0,
+        c.grid.0,
+        c.grid.1,
+        c.points_outside,
+        c.rows.len() + c.times_outside,
+        c.times_outside
+    );
+    println!(
+        "{:>10} {:>12} {:>12} {:>10} {:>14} {:>14}",
+        "t (s)", "RMS (cm/s)", "max (cm/s)", "relative", "run u·n", "measured u·n"
+    );
+    for r in &c.rows {
+        println!(
+            "{:>10.4} {:>12.4e} {:>12.4e} {:>10.4} {:>14.4e} {:>14.4e}",
+            r.t, r.rms, r.max, r.relative, r.mean_normal_run, r.mean_normal_measured
+        );
+    }
+    println!(
+        "all: RMS {:.4e} cm/s, max {:.4e} cm/s, relative L² {:.4}",
+        c.rms, c.max, c.relative
+    );
+    ExitCode::SUCCESS
 }
 
 /// `valsalva design`: builds, checks and writes a design; prints its metrics.

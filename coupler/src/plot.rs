@@ -143,3 +143,101 @@ pub fn time_series(path: &Path, dt: f64, panels: &[Panel<'_>]) -> Result<(), Cou
     }
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
 }
+
+/// The diverging colour of `v` in [−1, 1]: blue through white to red.
+fn diverging(v: f64) -> RGBColor {
+    let v = v.clamp(-1.0, 1.0);
+    let mix =
+        |a: u8, b: u8, s: f64| (f64::from(a) + s * (f64::from(b) - f64::from(a))).round() as u8;
+    let (end, s) = if v < 0.0 {
+        (RGBColor(33, 102, 172), -v)
+    } else {
+        (RGBColor(178, 24, 43), v)
+    };
+    RGBColor(mix(255, end.0, s), mix(255, end.1, s), mix(255, end.2, s))
+}
+
+/// Draws an m × m grid of values (row by row, the first row at the bottom) as cells coloured
+/// from −`range` (blue) through 0 (white) to `range` (red), with a colour bar and `title`,
+/// into the PNG `path` (through a temporary file, as [`time_series`]).
+///
+/// # Errors
+/// [`CouplerError::Output`] naming the file.
+pub fn heat_map(
+    path: &Path,
+    m: usize,
+    values: &[f64],
+    range: f64,
+    title: &str,
+    unit: &str,
+) -> Result<(), CouplerError> {
+    let err = |d: String| CouplerError::Output {
+        path: path.display().to_string(),
+        detail: d,
+    };
+    let text = font();
+    let range = if range.is_finite() && range > 0.0 {
+        range
+    } else {
+        1.0
+    };
+    let tmp = path.with_extension("png.tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (640, 540)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let (map, bar) = root.split_horizontally(540);
+        let mut b = ChartBuilder::on(&map);
+        b.margin(10);
+        if text {
+            b.caption(title, ("sans-serif", 18))
+                .x_label_area_size(25)
+                .y_label_area_size(35);
+        }
+        let mut chart = b
+            .build_cartesian_2d(0.0..m as f64, 0.0..m as f64)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .draw_series((0..m * m).filter(|&k| k < values.len()).map(|k| {
+                let (i, j) = ((k % m) as f64, (k / m) as f64);
+                Rectangle::new(
+                    [(i, j), (i + 1.0, j + 1.0)],
+                    diverging(values[k] / range).filled(),
+                )
+            }))
+            .map_err(|e| err(e.to_string()))?;
+        let mut b = ChartBuilder::on(&bar);
+        b.margin_top(40).margin_bottom(35).margin_right(50);
+        if text {
+            b.caption(unit, ("sans-serif", 14)).y_label_area_size(0);
+        }
+        let mut scale = b
+            .build_cartesian_2d(0.0..1.0, -range..range)
+            .map_err(|e| err(e.to_string()))?;
+        let n = 64;
+        scale
+            .draw_series((0..n).map(|k| {
+                let lo = -range + 2.0 * range * k as f64 / n as f64;
+                let hi = lo + 2.0 * range / n as f64;
+                Rectangle::new(
+                    [(0.0, lo), (1.0, hi)],
+                    diverging(0.5 * (lo + hi) / range).filled(),
+                )
+            }))
+            .map_err(|e| err(e.to_string()))?;
+        if text {
+            // Three significant digits at the ends.
+            let digits = (2.0 - range.log10().floor()).max(0.0) as usize;
+            for v in [-range, 0.0, range] {
+                scale
+                    .draw_series(std::iter::once(Text::new(
+                        format!("{v:.digits$}"),
+                        (1.05, v),
+                        ("sans-serif", 13),
+                    )))
+                    .map_err(|e| err(e.to_string()))?;
+            }
+        }
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}

@@ -410,6 +410,10 @@ pub fn run_case(
     if let Err(e) = results_collection(&opts.out_dir) {
         eprintln!("valsalva: results.xdmf not written: {e}");
     }
+    // … and the frames of its cutting planes.
+    if let Err(e) = crate::planes::write_all_frames(&opts.out_dir) {
+        eprintln!("valsalva: plane frames not written: {e}");
+    }
     let result = result.and(plotted);
     match result {
         Ok(()) => {

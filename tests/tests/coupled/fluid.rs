@@ -179,6 +179,78 @@ fn probes_planes_and_wall_shear_stress_are_recorded() {
     let exact = 4.0 * mu * q / (pi * radius.powi(3));
     assert!(scale > exact && scale < 2.0 * exact, "{scale} vs {exact}");
     assert!(out.join("fluid_plane_mid.xdmf").is_file());
+    // A PNG frame of the plane per output time.
+    let plane = valsalva_tests::open_h5(&out.join("fluid_plane_mid.h5")).unwrap();
+    let times: Vec<f64> = plane.dataset("/times").unwrap().read_raw().unwrap();
+    for k in 0..times.len() {
+        assert!(
+            out.join(format!("plane_mid/frame_{k:06}.png")).is_file(),
+            "frame {k}"
+        );
+    }
+    assert!(
+        !out.join(format!("plane_mid/frame_{:06}.png", times.len()))
+            .exists()
+    );
+    // `valsalva compare-plane` of the run against its own plane values at a third of its grid
+    // points, as a CSV measurement, half-way between two outputs: the interpolations in
+    // space (at grid points) and time (linear) give the mean of the two outputs exactly.
+    let geom: Vec<f64> = plane.dataset("/mesh/geometry").unwrap().read_raw().unwrap();
+    let field = |k: usize| -> Vec<f64> {
+        plane
+            .dataset(&format!("/fields/velocity/{k:06}"))
+            .unwrap()
+            .read_raw()
+            .unwrap()
+    };
+    let (a, b) = (field(times.len() - 2), field(times.len() - 1));
+    let t = 0.5 * (times[times.len() - 2] + times[times.len() - 1]);
+    let mut csv = String::from("t,x,y,z,u,v,w\n");
+    for p in (0..geom.len() / 3).step_by(3) {
+        let u: Vec<f64> = (0..3)
+            .map(|c| 0.5 * (a[3 * p + c] + b[3 * p + c]))
+            .collect();
+        csv.push_str(&format!(
+            "{t:e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
+            geom[3 * p],
+            geom[3 * p + 1],
+            geom[3 * p + 2],
+            u[0],
+            u[1],
+            u[2]
+        ));
+    }
+    let measured = dir.join("measured.csv");
+    std::fs::write(&measured, csv).unwrap();
+    let o = valsalva()
+        .arg("compare-plane")
+        .arg(&out)
+        .arg(&measured)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (rms, n) = (
+        c["rms"].as_f64().unwrap(),
+        c["points_compared"].as_u64().unwrap(),
+    );
+    assert_eq!(n as usize, (geom.len() / 3).div_ceil(3));
+    assert!(rms < 1e-10, "RMS {rms:e} cm/s");
+    // A measurement 10 s later than the run is refused, naming the times.
+    let o = valsalva()
+        .arg("compare-plane")
+        .arg(&out)
+        .arg(&measured)
+        .args(["--time-offset", "10"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("no measured time") && err.contains("measured.csv"),
+        "{err}"
+    );
 }
 
 /// A probe outside the lumen and a plane that misses it are refused at check, field named.
