@@ -283,6 +283,8 @@ pub fn rigid_wall_case(case: &Case, artery: usize) -> Result<(Case, usize), Coup
     }
     c.output.history = true;
     c.output.every = 1;
+    // A run of a few steps, redone whole if stopped: no checkpoints of its own.
+    c.output.checkpoint_every = 0;
     Ok((c, fluid))
 }
 

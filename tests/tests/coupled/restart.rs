@@ -62,11 +62,14 @@ fn kill(pid: u32) {
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
 }
 
-#[test]
-fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
-    let dir = scratch("restart");
+/// Runs `text` whole, and cut: its coupler killed past the first checkpoint, resumed, its
+/// participant `victim` (0: the first started) killed past the next checkpoint, resumed to the
+/// end; the two agree bit for bit (`files`: the HDF5 outputs compared). Returns the scratch
+/// directory (`whole/`, `cut/`).
+fn killed_and_resumed(tag: &str, text: &str, files: &[&str], victim: usize) -> std::path::PathBuf {
+    let dir = scratch(tag);
     let case = dir.join("case.toml");
-    std::fs::write(&case, case_text()).unwrap();
+    std::fs::write(&case, text).unwrap();
     let (whole, cut) = (dir.join("whole"), dir.join("cut"));
 
     let mut a = start(&case, &whole, false);
@@ -90,25 +93,30 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
     // What it left is readable: the summary as of a checkpoint or later, every HDF5 file.
     let s = summary(&cut);
     assert_eq!(s["status"], "running");
-    assert!(s["steps"].as_u64().unwrap() > first);
-    for f in ["interface.h5", "fluid.h5", "shell.h5"] {
+    assert!(s["steps"].as_u64().unwrap() >= first);
+    for f in files {
         open_h5(&cut.join(f)).unwrap_or_else(|e| panic!("{f} after SIGKILL: {e}"));
     }
 
-    // Resumed; its fluid killed past the next checkpoint (if the run gets that far first).
+    // Resumed; a participant killed past the next checkpoint (if the run gets that far first).
     let mut b = start(&case, &cut, true);
     let moved_on = wait_until(Duration::from_secs(600), || {
         checkpoint_step(&cut).is_some_and(|n| n > first) || matches!(b.try_wait(), Ok(Some(_)))
     });
     assert!(moved_on, "the resumed run wrote no checkpoint");
-    if let Some(&fluid) = children_of(b.id()).iter().min() {
+    let mut kids = children_of(b.id());
+    kids.sort_unstable();
+    if let Some(&k) = kids.get(victim) {
         eprintln!(
-            "killed the coupler past the checkpoint of step {first}, the fluid past that of step {:?}",
+            "{tag}: killed the coupler past the checkpoint of step {first}, participant {victim} past that of step {:?}",
             checkpoint_step(&cut)
         );
-        kill(fluid);
+        kill(k);
         let (st, _) = wait_exit(&mut b, Duration::from_secs(10)).expect("the run stops");
-        assert!(!st.success(), "a run whose fluid was killed must fail");
+        assert!(
+            !st.success(),
+            "a run whose participant was killed must fail"
+        );
     }
     let _ = b.wait();
 
@@ -138,7 +146,7 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
             .collect()
     };
     let (pa, pb) = (physics(&sa), physics(&sb));
-    assert!(pa.len() > 30, "{} series", pa.len());
+    assert!(pa.len() > 10, "{} series", pa.len());
     for ((ka, va), (kb, vb)) in pa.iter().zip(&pb) {
         assert_eq!(ka, kb);
         assert_eq!(va, vb, "{ka} differs");
@@ -152,7 +160,7 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
         assert_eq!(ra["iterations"], rb["iterations"], "step {}", ra["step"]);
         assert_eq!(ra["residuals"], rb["residuals"], "step {}", ra["step"]);
     }
-    for f in ["interface.h5", "fluid.h5", "shell.h5"] {
+    for f in files {
         let (da, db) = (h5(&whole, f), h5(&cut, f));
         assert_eq!(
             da.iter().map(|d| &d.0).collect::<Vec<_>>(),
@@ -170,6 +178,18 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
     let run_id = sb["run_id"].as_str().unwrap();
     assert!(protocol::ipc::leftovers(run_id, &protocol::ipc::default_root()).is_empty());
 
+    dir
+}
+
+#[test]
+fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
+    let dir = killed_and_resumed(
+        "restart",
+        &case_text(),
+        &["interface.h5", "fluid.h5", "shell.h5"],
+        0,
+    );
+    let cut = dir.join("cut");
     // A checkpoint of another version of the case is refused, naming the difference.
     let other = dir.join("other.toml");
     std::fs::write(
@@ -186,6 +206,37 @@ fn a_run_killed_and_resumed_is_bit_identical_to_one_that_went_on() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(e.contains("participant[0].params.viscosity"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The fluid and the artery (the moving wall: the mesh motion is the motion problem's solution
+/// for the wall displacement the coupler restores, the fluid's checkpoint holds no mesh), with
+/// S₀ computed inside the run (`[prestress]`, on the first start only: a resumed run reads it
+/// back): the prestressed tube, 8 steps, the artery killed in the second start.
+#[test]
+fn a_fluid_artery_run_with_its_prestress_killed_and_resumed_is_bit_identical() {
+    let text = std::fs::read_to_string(repo().join("cases/verify/prestressed-tube.toml")).unwrap();
+    assert!(text.contains("steps = 30") && text.matches("output_every = 10").count() == 2);
+    let text = text
+        .replace("steps = 30", "steps = 8")
+        .replace("output_every = 10", "output_every = 2")
+        + "\n[output]\ncheckpoint_every = 3\n\n[prestress]\ntolerance = 1e-4\n";
+    let dir = killed_and_resumed(
+        "restart-artery",
+        &text,
+        &["interface.h5", "fluid.h5", "artery.h5"],
+        1,
+    );
+    // One S₀, the first start's, the same bits as the whole run's.
+    let s0 = |run: &str| h5(&dir.join(run), "prestress/s0.h5");
+    let (a, b) = (s0("whole"), s0("cut"));
+    assert!(!a.is_empty() && a.iter().map(|d| &d.0).eq(b.iter().map(|d| &d.0)));
+    for ((p, x), (_, y)) in a.iter().zip(&b) {
+        assert!(
+            x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits()),
+            "s0.h5:{p} differs"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
