@@ -46,7 +46,7 @@ const NEW: &str = "checkpoint.new";
 const OLD: &str = "checkpoint.old";
 
 /// The format version written in every checkpoint.
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// One field's values in a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -14,12 +14,14 @@
 //! | `forward_volume`, `regurgitant_volume` | ∫ max(Q, 0) dt and ∫ max(−Q, 0) dt, mL; their ratio `regurgitant_fraction` |
 //! | `ca_max_diastole`, `ca_pairs_max_diastole` | the largest CA over the diastole window (the surface measure and the paper's pair count), cm² |
 //! | `ca_leaflets_min_diastole` | per leaflet, its smallest CA over the diastole window (positive: every leaflet seals throughout) |
+//! | `open_area_peak_systole`, `open_area_max` | the valve's geometric open area (the orifice disk no leaflet covers, seen along the axis: the shell's `open_area` with an `orifice`) averaged over peak systole, and its largest, cm² |
 //!
 //! Q is the flow through the named face or plane, forward positive (out through the outlet);
 //! the time of step n is its end, (n + 1) Δt. Figures whose window has not been reached are
 //! absent (`null`). Pressures are read in dyn/cm² and reported in mmHg.
 //!
-//! [`plot`] draws the series (p_LV and the aortic pressure, Q, CA, EOA) into `cycle.png`.
+//! [`plot`] draws the series (p_LV and the aortic pressure, Q, CA, the Gorlin EOA and the
+//! open area) into `cycle.png`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -52,6 +54,8 @@ pub struct CycleSpec {
     /// Each leaflet's coaptation area (cm²).
     #[serde(default = "ca_leaflets")]
     pub ca_leaflets: Vec<String>,
+    /// The valve's geometric open area (cm²; default `valve.open_area`).
+    pub open_area: Option<String>,
     /// The LV (inlet) pressure, dyn/cm².
     #[serde(default = "p_lv")]
     pub p_lv: String,
@@ -99,6 +103,11 @@ fn peak_band() -> f64 {
 }
 
 impl CycleSpec {
+    /// The open area's series key.
+    pub fn open_area_key(&self) -> &str {
+        self.open_area.as_deref().unwrap_or("valve.open_area")
+    }
+
     /// Checks the numbers (the series are checked as the run reports them).
     ///
     /// # Errors
@@ -160,6 +169,10 @@ pub struct CycleFigures {
     pub ca_pairs_max_diastole: Option<f64>,
     /// Per leaflet, the smallest CA over diastole, cm².
     pub ca_leaflets_min_diastole: Vec<f64>,
+    /// The open area averaged over peak systole, cm².
+    pub open_area_peak_systole: Option<f64>,
+    /// The largest open area, cm².
+    pub open_area_max: Option<f64>,
     /// Peak LV pressure, mmHg.
     pub p_lv_peak: Option<f64>,
     /// Aortic pressure, largest and smallest, mmHg.
@@ -173,6 +186,7 @@ struct Series<'a> {
     ca: Option<&'a [f64]>,
     ca_pairs: Option<&'a [f64]>,
     leaflets: Vec<&'a [f64]>,
+    open_area: Option<&'a [f64]>,
     p_lv: Option<&'a [f64]>,
     p_ao: Option<&'a [f64]>,
 }
@@ -191,6 +205,7 @@ impl CycleFigures {
             ca: get(&spec.ca),
             ca_pairs: get(&spec.ca_pairs),
             leaflets: spec.ca_leaflets.iter().filter_map(|k| get(k)).collect(),
+            open_area: get(spec.open_area_key()),
             p_lv: get(&spec.p_lv),
             p_ao: get(&spec.p_ao),
         };
@@ -229,6 +244,15 @@ impl CycleFigures {
             f.eoa_peak_steps = band.len();
             f.eoa_at_peak_flow = e.get(k_peak).copied();
         }
+        if let Some(a) = s.open_area {
+            let band: Vec<f64> = (0..n.min(a.len()))
+                .filter(|&k| s.q[k] >= spec.peak_band * q_peak)
+                .map(|k| a[k])
+                .collect();
+            if !band.is_empty() {
+                f.open_area_peak_systole = Some(band.iter().sum::<f64>() / band.len() as f64);
+            }
+        }
         let [d0, d1] = spec.diastole();
         let in_diastole = |k: usize| (d0..=d1).contains(&t(k));
         let max_over = |x: &[f64]| {
@@ -252,6 +276,7 @@ impl CycleFigures {
                     .reduce(f64::min)
             })
             .collect();
+        f.open_area_max = s.open_area.and_then(|a| a.iter().copied().reduce(f64::max));
         f.p_lv_peak = s
             .p_lv
             .and_then(|p| p.iter().copied().reduce(f64::max))
@@ -266,7 +291,8 @@ impl CycleFigures {
 }
 
 /// Draws the cycle's series into `path` (PNG, 1200 × 1000): p_LV and the aortic pressure
-/// (mmHg), Q (mL/s), CA (cm², surface measure and pair count), the Gorlin EOA (cm²), against
+/// (mmHg), Q (mL/s), CA (cm², surface measure and pair count), the Gorlin EOA and the open
+/// area (cm²), against
 /// t (s). Axis labels need a font: DejaVu Sans (Debian's fonts-dejavu-core) if it is there;
 /// without it the panels are drawn unlabelled.
 ///
@@ -301,8 +327,11 @@ pub fn plot(
                 ],
             },
             crate::plot::Panel {
-                title: "Gorlin EOA, cm²",
-                lines: vec![("EOA", scaled(series.get(&spec.eoa), 1.0))],
+                title: "Gorlin EOA and the valve's open area, cm²",
+                lines: vec![
+                    ("EOA", scaled(series.get(&spec.eoa), 1.0)),
+                    ("open area", scaled(series.get(spec.open_area_key()), 1.0)),
+                ],
             },
         ],
     )
@@ -319,9 +348,10 @@ pub fn describe(f: &CycleFigures) -> String {
         x.map_or("–".to_owned(), |v| format!("{v:.prec$} {unit}"))
     };
     format!(
-        "valve: EOA at peak systole {} (Gorlin, {} steps), CA over diastole {} (pairs {}); open {}, closed {}, sealed {}; forward {}, regurgitant {}",
+        "valve: EOA at peak systole {} (Gorlin, {} steps; open area {}), CA over diastole {} (pairs {}); open {}, closed {}, sealed {}; forward {}, regurgitant {}",
         o(f.eoa_peak_systole, "cm²", 2),
         f.eoa_peak_steps,
+        o(f.open_area_peak_systole, "cm²", 2),
         o(f.ca_max_diastole, "cm²", 2),
         o(f.ca_pairs_max_diastole, "cm²", 2),
         o(f.t_open, "s", 3),
@@ -362,6 +392,9 @@ mod tests {
         for k in &spec.ca_leaflets {
             s.insert(k.clone(), ca.iter().map(|c| c / 3.0).collect());
         }
+        // The open area follows the flow: 4 sin(πt/0.3) cm² while it is forward, then 0.
+        let open: Vec<f64> = s[&spec.flow].iter().map(|q| (q / 100.0).max(0.0)).collect();
+        s.insert(spec.open_area_key().to_owned(), open);
         (spec, s)
     }
 
@@ -383,6 +416,13 @@ mod tests {
             f.regurgitant_volume
         );
         assert!((f.peak_flow.unwrap() - 400.0).abs() < 1e-3);
+        // The open area over Q ≥ 0.9 peak: 4 sin θ averaged over θ ∈ [asin 0.9, π − asin 0.9],
+        // 8 cos(asin 0.9)/(π − 2 asin 0.9).
+        let a = 0.9f64.asin();
+        let mean = 4.0 * 2.0 * a.cos() / (std::f64::consts::PI - 2.0 * a);
+        let got = f.open_area_peak_systole.unwrap();
+        assert!((got - mean).abs() < 1e-3, "{got} vs {mean}");
+        assert!((f.open_area_max.unwrap() - 4.0).abs() < 1e-6);
         assert!((f.t_peak_flow.unwrap() - 0.15).abs() < 1e-4);
         // sin(πt/0.3) = 0.1 at t = 0.3 asin(0.1)/π, and again at 0.3 − that.
         let t10 = 0.3 * 0.1f64.asin() / std::f64::consts::PI;

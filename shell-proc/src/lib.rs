@@ -27,6 +27,7 @@ use protocol::{SolverResult, Subsolver};
 pub mod contact;
 pub mod kinematics;
 pub mod material;
+pub mod orifice;
 pub mod participant;
 pub mod shell;
 pub mod valve;

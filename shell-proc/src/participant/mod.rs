@@ -75,7 +75,8 @@
 //! `attachment_gap_at_z` and `attachment_gap_at_angle` (the largest's reference point: height,
 //! cm, and angle about the z axis, degrees), `contact_crossings` (points beyond another surface,
 //! [`Shell::check_crossings`]), `kinetic_energy` and `strain_energy` (erg; the stored energy with the
-//! contact potential). Results: `shell.h5`/`shell.xdmf` on the tessellated midsurfaces:
+//! contact potential), with `orifice` (origin, normal, radius, cells: [`crate::orifice`])
+//! `open_area` (the orifice disk's area that no leaflet covers seen along the axis, cm²). Results: `shell.h5`/`shell.xdmf` on the tessellated midsurfaces:
 //! displacement, velocity, von Mises of the midsurface Cauchy stress and the contact status
 //! (quadrature-point values lumped onto the control points, then sampled).
 
@@ -91,6 +92,7 @@ use crate::ShellError;
 use crate::contact::ContactParams;
 use crate::kinematics::Section;
 use crate::material::Material;
+use crate::orifice::Orifice;
 use crate::shell::{
     Constraint, ContactMemory, ImmersedPenalty, Loads, NewtonParams, Patch, Shell, State,
     WallPenalty, predict,
@@ -394,6 +396,8 @@ pub struct ShellParticipant {
     last_gap: crate::shell::AttachmentGap,
     /// The end time of the last accepted step (a checkpoint's time).
     t_accepted: f64,
+    /// The open area's disk, the midsurfaces' tessellation and its triangles.
+    orifice: Option<(Orifice, Tessellation, Vec<[usize; 3]>)>,
 }
 
 impl ShellParticipant {
@@ -416,6 +420,7 @@ impl ShellParticipant {
             last_iterations: 0,
             last_gap: Default::default(),
             t_accepted: 0.0,
+            orifice: None,
         })
     }
 
@@ -485,6 +490,15 @@ impl ShellParticipant {
         // The sides the surfaces start on, for the crossing check of every accepted step.
         let mut shell = shell;
         shell.check_crossings(&self.state.u);
+        if let Some(spec) = &self.params.orifice {
+            let o = Orifice::new(spec)?;
+            let (tess, _) = tessellation(&shell);
+            let tri = crate::orifice::triangles(
+                tess.cells(),
+                tess.cells().len() / tess.num_cells().max(1),
+            );
+            self.orifice = Some((o, tess, tri));
+        }
         self.shell = Some(shell);
         self.monitors = monitors;
         Ok(decl)
@@ -739,6 +753,22 @@ impl Subsolver for ShellParticipant {
                     value,
                 });
             }
+        }
+        if let Some((o, tess, tri)) = self.orifice.as_mut() {
+            let moved: Vec<f64> = shell
+                .reference_points()
+                .iter()
+                .flatten()
+                .zip(&self.state.u)
+                .map(|(x, d)| x + d)
+                .collect();
+            let mut flat = Vec::new();
+            tess.sample(&moved, 3, &mut flat);
+            let points: Vec<[f64; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            q.push(Quantity {
+                name: "open_area".into(),
+                value: o.open_area(&points, tri),
+            });
         }
         if ca.len() > 1 {
             for (p, a) in shell.patches().iter().zip(&ca) {

@@ -55,6 +55,8 @@ pub struct Params {
     /// Leaflet–wall penalty regions (eq. 12).
     #[serde(default)]
     pub attach: Vec<AttachSpec>,
+    /// The orifice disk on which the valve's open area (`open_area`) is measured.
+    pub orifice: Option<crate::orifice::OrificeSpec>,
     /// Loads given in the case (added to the inputs at every solve).
     #[serde(default)]
     pub loads: LoadSpec,
