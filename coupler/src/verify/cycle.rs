@@ -151,6 +151,11 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             f.ca_pairs_max_diastole.unwrap_or(nan),
             PAPER_CA,
         ),
+        (
+            "the valve's open area at peak systole, cm² (against its Gorlin EOA)",
+            f.open_area_peak_systole.unwrap_or(nan),
+            f.eoa_peak_systole.unwrap_or(nan),
+        ),
         ("forward volume, mL", f.forward_volume, 0.0),
         ("regurgitant volume, mL", f.regurgitant_volume, 0.0),
         ("coupling passes per step", sum.mean_iterations, 0.0),
