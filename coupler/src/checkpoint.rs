@@ -129,6 +129,8 @@ fn first_difference(path: &str, a: &toml::Value, b: &toml::Value) -> Option<Stri
             .zip(y)
             .enumerate()
             .find_map(|(i, (u, w))| first_difference(&format!("{path}[{i}]"), u, w)),
+        // (A NaN in a case, e.g. a table, is the same NaN on resume.)
+        (V::Float(x), V::Float(y)) if x.is_nan() && y.is_nan() => None,
         _ if a == b => None,
         _ => Some(format!("`{path}` is {a} there, {b} here")),
     }

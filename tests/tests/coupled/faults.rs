@@ -436,3 +436,60 @@ fn an_inverted_wall_element_is_named_with_its_step() {
             .starts_with("error")
     );
 }
+
+/// A NaN from a participant after a checkpoint (the prescribed pressure on the real artery
+/// turns NaN at t > 1 ms, past the checkpoint after step 7) stops the run naming the
+/// participant, the field and the step, with a non-zero exit; the summary's status says so,
+/// every file written so far is readable and the last checkpoint is kept: a resumed run starts
+/// from it and stops at the same step, naming the same cause.
+#[test]
+fn a_nan_after_a_checkpoint_stops_the_run_and_keeps_the_checkpoint() {
+    let good = std::fs::read_to_string(repo().join("cases/artery/pressurized-tube.toml")).unwrap();
+    let text = good
+        .replace("steps = 300", "steps = 20")
+        .replace("output_every = 50", "output_every = 2")
+        .replace(
+            "table = [[0.0, 0.0], [0.005, 133322.0]]",
+            "table = [[0.0, 0.0], [0.001, 26664.4], [0.0015, nan]]",
+        )
+        + "\n[output]\ncheckpoint_every = 4\n";
+    let dir = scratch("nan-after-checkpoint");
+    let o = run_case(&dir, &text, "run");
+    let err = failure(&o);
+    assert!(
+        err.contains("at step 10")
+            && err.contains("`load` wrote NaN")
+            && err.contains("`pressure`"),
+        "{err}"
+    );
+    let out = dir.join("out");
+    let s = summary(&out);
+    let status = s["status"].as_str().unwrap();
+    assert!(
+        status.starts_with("error") && status.contains("wrote NaN"),
+        "{status}"
+    );
+    let done = s["steps"].as_u64().unwrap();
+    assert_eq!(done, 10, "steps done before the NaN: {s}");
+    let ck = coupler::checkpoint::latest(&out).expect("the checkpoint is kept");
+    let c = coupler::checkpoint::Checkpoint::read(&ck.join(coupler::checkpoint::FILE)).unwrap();
+    assert_eq!(c.step, 7);
+    for f in ["interface.h5", "artery.h5"] {
+        open_h5(&out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+    // Resumed from the checkpoint after step 7: the same NaN at the same step.
+    let o = valsalva()
+        .arg("run")
+        .arg(dir.join("case.toml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--quiet", "--resume"])
+        .output()
+        .unwrap();
+    let again = failure(&o);
+    assert!(
+        again.contains("at step 10") && again.contains("`load` wrote NaN"),
+        "{again}"
+    );
+    assert_eq!(summary(&out)["steps"].as_u64(), Some(done));
+}
