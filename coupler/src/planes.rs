@@ -68,8 +68,16 @@ fn read_vec(
     Ok((v, shape))
 }
 
-fn as_points(v: &[f64]) -> Vec<[f64; 3]> {
-    v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+/// The points of a (np, 3) dataset.
+fn read_points(f: &hdf5::File, path: &Path, name: &str) -> Result<Vec<[f64; 3]>, CouplerError> {
+    let (v, shape) = read_vec(f, path, name)?;
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(output_err(
+            path,
+            format!("`/{name}` has shape {shape:?}, not (np, 3)"),
+        ));
+    }
+    Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
 impl PlaneSeries {
@@ -79,15 +87,8 @@ impl PlaneSeries {
     /// [`CouplerError::Output`] naming the file and the dataset.
     pub fn read_run(path: &Path) -> Result<Self, CouplerError> {
         let f = open(path)?;
-        let (geom, shape) = read_vec(&f, path, "mesh/geometry")?;
-        if shape.len() != 2 || shape[1] != 3 {
-            return Err(output_err(
-                path,
-                format!("`/mesh/geometry` has shape {shape:?}"),
-            ));
-        }
+        let points = read_points(&f, path, "mesh/geometry")?;
         let (times, _) = read_vec(&f, path, "times")?;
-        let points = as_points(&geom);
         let mut velocity = Vec::with_capacity(times.len());
         for k in 0..times.len() {
             let name = format!("fields/velocity/{k:06}");
@@ -126,15 +127,9 @@ impl PlaneSeries {
         let s = if h5 {
             let f = open(path)?;
             let (times, _) = read_vec(&f, path, "times")?;
-            let (pts, shape) = read_vec(&f, path, "points")?;
-            if shape.len() != 2 || shape[1] != 3 {
-                return Err(output_err(
-                    path,
-                    format!("`/points` has shape {shape:?}, not (np, 3)"),
-                ));
-            }
+            let points = read_points(&f, path, "points")?;
             let (vel, vshape) = read_vec(&f, path, "velocity")?;
-            let np = pts.len() / 3;
+            let np = points.len();
             if vshape != [times.len(), np, 3] {
                 return Err(output_err(
                     path,
@@ -148,7 +143,7 @@ impl PlaneSeries {
             Self {
                 velocity: vel.chunks_exact(3 * np).map(<[f64]>::to_vec).collect(),
                 times,
-                points: as_points(&pts),
+                points,
             }
         } else {
             read_csv(path)?
