@@ -178,6 +178,8 @@ impl Wall {
             ));
         }
         let asm = Assembler::new(&mesh, 3);
+        // The reference mesh (total Lagrangian): evaluated once per run.
+        asm.keep_evaluations(512 << 20);
         let mut elem_of = HashMap::new();
         let mut qp_offset = Vec::with_capacity(asm.elements().len() + 1);
         let mut nq = 0;

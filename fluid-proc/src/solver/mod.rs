@@ -204,6 +204,9 @@ impl FluidSolver {
     pub fn new(mesh: Multipatch, fluid: Fluid, stab: Stabilization) -> Result<Self, FluidError> {
         check_fluid(&fluid)?;
         let asm = Assembler::new(&mesh, 4);
+        // A mesh that does not move (a rigid wall) is evaluated once per run, not once per
+        // residual: up to 1 GiB of kept evaluations (about 75 kB per element, with Hessians).
+        asm.keep_evaluations(1 << 30);
         let n = asm.num_dofs();
         let matrix = Some(asm.matrix());
         Ok(Self {

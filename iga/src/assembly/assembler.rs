@@ -1,5 +1,13 @@
 //! The assembler: the pattern once, element colouring, serial and coloured-parallel
 //! assembly of a [`Kernel`] into a matrix and vector, local-to-global scatter.
+//!
+//! With [`Assembler::keep_evaluations`] the elements' basis and geometry at their quadrature
+//! points ([`ElementEval`]) are kept between assemblies of an unchanged mesh: a mesh whose
+//! control points, weights, quadrature and Hessian need are those of the assembly before
+//! (compared by a hash of their bits) is evaluated once more and then read from memory, within
+//! a budget of bytes. A mesh that moves between assemblies (an ALE fluid) is evaluated each
+//! time, as without the cache; the cached values are the ones a fresh evaluation gives, bit
+//! for bit.
 
 use super::*;
 
@@ -38,6 +46,19 @@ pub struct Assembler {
     pub(super) pattern: Arc<SymbolicSparseColMat<usize>>,
     pub(super) components: usize,
     pub(super) num_nodes: usize,
+    /// The kept evaluations ([`Assembler::keep_evaluations`]).
+    pub(super) cache: std::sync::Mutex<EvalCache>,
+}
+
+/// Evaluations of every element of one mesh, and the key of the last mesh assembled.
+#[derive(Debug, Default)]
+pub(super) struct EvalCache {
+    /// Largest memory for the evaluations, bytes (0: none kept).
+    budget: usize,
+    /// The key of the last assembly's mesh.
+    seen: Option<u64>,
+    /// The key of the kept evaluations and the evaluations, in element order.
+    pub(super) kept: Option<(u64, Arc<Vec<ElementEval>>)>,
 }
 
 impl Assembler {
@@ -178,7 +199,85 @@ impl Assembler {
             pattern: Arc::new(pattern),
             components,
             num_nodes: nn,
+            cache: std::sync::Mutex::new(EvalCache::default()),
         }
+    }
+
+    /// Keeps the elements' evaluations between assemblies of an unchanged mesh, within
+    /// `bytes` of memory (0: none, the default); see the module docs.
+    pub fn keep_evaluations(&self, bytes: usize) {
+        let mut c = self
+            .cache
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        c.budget = bytes;
+        c.kept = None;
+    }
+
+    /// The kept evaluations for `mp` and `kernel`: those of the last assembly when it was of
+    /// the same mesh, made now when the mesh is the last one's a second time (within the
+    /// budget), `None` otherwise.
+    fn evaluations(
+        &self,
+        mp: &Multipatch,
+        kernel: &impl Kernel,
+    ) -> Result<Option<Arc<Vec<ElementEval>>>, IgaError> {
+        use std::hash::{Hash, Hasher};
+        let mut c = self
+            .cache
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if c.budget == 0 {
+            return Ok(None);
+        }
+        let mut h = std::hash::DefaultHasher::new();
+        kernel.hessians().hash(&mut h);
+        for p in mp.patches() {
+            let deg: [usize; 3] = std::array::from_fn(|d| p.knots()[d].degree());
+            kernel.quadrature(deg).hash(&mut h);
+            for x in p.points() {
+                x.map(f64::to_bits).hash(&mut h);
+            }
+            for w in p.weights() {
+                w.to_bits().hash(&mut h);
+            }
+        }
+        let key = h.finish();
+        if let Some((k, evals)) = &c.kept {
+            if *k == key {
+                return Ok(Some(evals.clone()));
+            }
+        }
+        c.kept = None;
+        if c.seen != Some(key) {
+            c.seen = Some(key);
+            return Ok(None);
+        }
+        let fresh = |el: &Element| -> Result<ElementEval, IgaError> {
+            let p = &mp.patches()[el.patch];
+            let deg = std::array::from_fn(|d| p.knots()[d].degree());
+            let mut ev = if kernel.hessians() {
+                ElementEval::with_hessians(mp, el.patch, kernel.quadrature(deg))
+            } else {
+                ElementEval::new(mp, el.patch, kernel.quadrature(deg))
+            };
+            ev.compute(mp, el)?;
+            Ok(ev)
+        };
+        let Some(first) = self.elements.first() else {
+            return Ok(None);
+        };
+        if fresh(first)?.heap_bytes() * self.elements.len() > c.budget {
+            return Ok(None);
+        }
+        let evals: Vec<ElementEval> = self
+            .elements
+            .par_iter()
+            .map(fresh)
+            .collect::<Result<_, _>>()?;
+        let evals = Arc::new(evals);
+        c.kept = Some((key, evals.clone()));
+        Ok(Some(evals))
     }
 
     /// The elements, in assembly order of [`Mode::Serial`].
@@ -313,12 +412,14 @@ impl Assembler {
             ke: Vec::new(),
             fe: Vec::new(),
         };
+        let kept = self.evaluations(mp, kernel)?;
+        let kept_of = |i: usize| kept.as_ref().map(|k| &k[i]);
         match mode {
             Mode::Serial => {
                 let mut local = new_local();
-                for el in &self.elements {
+                for (i, el) in self.elements.iter().enumerate() {
                     // SAFETY: one thread.
-                    unsafe { self.one(mp, kernel, el, &mut local, shared, want)? };
+                    unsafe { self.one(mp, kernel, el, kept_of(i), &mut local, shared, want)? };
                 }
             }
             Mode::Parallel => {
@@ -326,9 +427,12 @@ impl Assembler {
                     color
                         .par_iter()
                         .try_for_each_init(new_local, |local, block| {
-                            for el in &self.elements[block.clone()] {
+                            for i in block.clone() {
+                                let el = &self.elements[i];
                                 // SAFETY: blocks of one colour share no dof (see `Shared`).
-                                unsafe { self.one(mp, kernel, el, local, shared, want)? };
+                                unsafe {
+                                    self.one(mp, kernel, el, kept_of(i), local, shared, want)?
+                                };
                             }
                             Ok::<(), IgaError>(())
                         })?;
@@ -411,49 +515,58 @@ impl Assembler {
         }
     }
 
-    /// Evaluates, integrates and scatters one element.
+    /// Evaluates (or takes the kept evaluation `kept`), integrates and scatters one element.
     ///
     /// # Safety
     /// No other thread may write the entries of this element's dofs meanwhile.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn one(
         &self,
         mp: &Multipatch,
         kernel: &impl Kernel,
         el: &Element,
+        kept: Option<&ElementEval>,
         local: &mut Local,
         shared: Shared,
         want: (bool, bool),
     ) -> Result<(), IgaError> {
         let nc = self.components;
-        if local.ev.as_ref().is_none_or(|ev| ev.patch != el.patch) {
-            let p = &mp.patches()[el.patch];
-            let deg = std::array::from_fn(|d| p.knots()[d].degree());
-            local.ev = Some(if kernel.hessians() {
-                ElementEval::with_hessians(mp, el.patch, kernel.quadrature(deg))
-            } else {
-                ElementEval::new(mp, el.patch, kernel.quadrature(deg))
-            });
-        }
-        let ev = local.ev.as_mut().expect("set above");
-        ev.compute(mp, el)?;
+        let Local { ev: own, ke, fe } = local;
+        let ev: &ElementEval = match kept {
+            Some(ev) => ev,
+            None => {
+                if own.as_ref().is_none_or(|ev| ev.patch != el.patch) {
+                    let p = &mp.patches()[el.patch];
+                    let deg = std::array::from_fn(|d| p.knots()[d].degree());
+                    *own = Some(if kernel.hessians() {
+                        ElementEval::with_hessians(mp, el.patch, kernel.quadrature(deg))
+                    } else {
+                        ElementEval::new(mp, el.patch, kernel.quadrature(deg))
+                    });
+                }
+                let ev = own.as_mut().expect("set above");
+                ev.compute(mp, el)?;
+                ev
+            }
+        };
         let n = ev.num_local() * nc;
-        local.ke.resize(n * n, 0.0);
-        local.fe.resize(n, 0.0);
-        local.ke.iter_mut().for_each(|v| *v = 0.0);
-        local.fe.iter_mut().for_each(|v| *v = 0.0);
+        ke.resize(n * n, 0.0);
+        fe.resize(n, 0.0);
+        ke.iter_mut().for_each(|v| *v = 0.0);
+        fe.iter_mut().for_each(|v| *v = 0.0);
         kernel.element(
             ev,
-            want.0.then_some(&mut local.ke[..]),
-            want.1.then_some(&mut local.fe[..]),
+            want.0.then_some(&mut ke[..]),
+            want.1.then_some(&mut fe[..]),
         );
         let nodes = ev.nodes();
         if want.0 {
             // SAFETY: exclusive per the caller.
-            unsafe { self.scatter_matrix(shared.matrix, nodes, &local.ke) };
+            unsafe { self.scatter_matrix(shared.matrix, nodes, ke) };
         }
         if want.1 {
             // SAFETY: as above.
-            unsafe { self.scatter_vector(shared.vector, nodes, &local.fe) };
+            unsafe { self.scatter_vector(shared.vector, nodes, fe) };
         }
         Ok(())
     }

@@ -403,6 +403,32 @@ impl ElementEval {
         }
     }
 
+    /// The memory its buffers hold, bytes.
+    pub fn heap_bytes(&self) -> usize {
+        let f = std::mem::size_of::<f64>();
+        let v = |x: &[f64]| x.len() * f;
+        let v3 = |x: &[[f64; 3]]| x.len() * 3 * f;
+        [&self.q1, &self.w1, &self.b1, &self.d1]
+            .iter()
+            .flat_map(|a| a.iter())
+            .map(|x| v(x))
+            .sum::<usize>()
+            + self.d2.as_ref().map_or(0, |d| d.iter().map(|x| v(x)).sum())
+            + v3(&self.ctrl)
+            + v(&self.wts)
+            + self.nodes.len() * std::mem::size_of::<usize>()
+            + self.dn.len() * 4 * f
+            + v3(&self.xi)
+            + v3(&self.x)
+            + self.jac.len() * 9 * f
+            + v(&self.dx)
+            + v(&self.val)
+            + v3(&self.grad)
+            + v(&self.gsoa)
+            + self.hess.len() * 6 * f
+            + self.hess_scratch.len() * 10 * f
+    }
+
     /// Number of local functions (control points of the element).
     pub fn num_local(&self) -> usize {
         self.nloc

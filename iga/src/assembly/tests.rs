@@ -444,3 +444,62 @@ fn face_normals_point_outward_and_areas_add_up() {
         );
     }
 }
+
+/// Kept evaluations: the second assembly of an unchanged mesh keeps them, and every assembly
+/// (kept or fresh, serial or parallel, after the mesh moved and back) equals a plain
+/// assembler's bit for bit.
+#[test]
+fn kept_evaluations_give_the_fresh_assembly_bit_for_bit() {
+    let mp = ring_tube(1.0, 1.5, 2.0)
+        .refined_with(|_| ([2, 2, 2], [3, 4, 2]))
+        .unwrap();
+    let k3 = kernels::MassElasticity {
+        mass: 2.0,
+        lambda: 3.0,
+        mu: 1.5,
+    };
+    let plain = Assembler::new(&mp, 3);
+    let kept = Assembler::new(&mp, 3);
+    kept.keep_evaluations(64 << 20);
+    let (pts, _) = mp.global_points();
+    let moved = mp.deformed(
+        &pts.iter()
+            .map(|x| [1.1 * x[0], x[1] + 0.05 * x[2], x[2]])
+            .collect::<Vec<_>>(),
+    );
+    let bits = |m: &SparseMatrix| m.values().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for (k, (mesh, mode)) in [
+        (&mp, Mode::Serial),
+        (&mp, Mode::Parallel),
+        (&mp, Mode::Serial),
+        (&moved, Mode::Parallel),
+        (&moved, Mode::Serial),
+        (&moved, Mode::Parallel),
+        (&mp, Mode::Serial),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let (mut a, mut b) = (plain.matrix(), kept.matrix());
+        let (mut ra, mut rb) = (vec![0.0; plain.num_dofs()], vec![0.0; kept.num_dofs()]);
+        plain
+            .assemble(mesh, &k3, Some(&mut a), Some(&mut ra), mode)
+            .unwrap();
+        kept.assemble(mesh, &k3, Some(&mut b), Some(&mut rb), mode)
+            .unwrap();
+        assert_eq!(bits(&a), bits(&b), "assembly {k}");
+        assert!(ra.iter().zip(&rb).all(|(x, y)| x.to_bits() == y.to_bits()));
+        // Kept from the second assembly of a mesh on.
+        let held = kept.cache.lock().unwrap().kept.is_some();
+        assert_eq!(held, matches!(k, 1 | 2 | 4 | 5), "assembly {k}");
+    }
+    // Without budget, nothing is kept.
+    let none = Assembler::new(&mp, 3);
+    none.keep_evaluations(1000);
+    for _ in 0..2 {
+        let mut m = none.matrix();
+        none.assemble(&mp, &k3, Some(&mut m), None, Mode::Serial)
+            .unwrap();
+    }
+    assert!(none.cache.lock().unwrap().kept.is_none());
+}
