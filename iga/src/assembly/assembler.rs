@@ -243,10 +243,10 @@ impl Assembler {
             }
         }
         let key = h.finish();
-        if let Some((k, evals)) = &c.kept {
-            if *k == key {
-                return Ok(Some(evals.clone()));
-            }
+        if let Some((k, evals)) = &c.kept
+            && *k == key
+        {
+            return Ok(Some(evals.clone()));
         }
         c.kept = None;
         if c.seen != Some(key) {

@@ -406,8 +406,8 @@ impl ElementEval {
     /// The memory its buffers hold, bytes.
     pub fn heap_bytes(&self) -> usize {
         let f = std::mem::size_of::<f64>();
-        let v = |x: &[f64]| x.len() * f;
-        let v3 = |x: &[[f64; 3]]| x.len() * 3 * f;
+        let v = |x: &[f64]| std::mem::size_of_val(x);
+        let v3 = |x: &[[f64; 3]]| std::mem::size_of_val(x);
         [&self.q1, &self.w1, &self.b1, &self.d1]
             .iter()
             .flat_map(|a| a.iter())
