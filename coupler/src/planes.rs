@@ -527,11 +527,7 @@ pub fn write_frames(plane_file: &Path, dir: &Path) -> Result<usize, CouplerError
         .collect();
     let range = normal.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
     std::fs::create_dir_all(dir).map_err(|e| output_err(dir, e.to_string()))?;
-    let name = plane_file
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .and_then(|s| s.strip_prefix("fluid_plane_"))
-        .unwrap_or("plane");
+    let name = plane_name(plane_file);
     for (k, (t, un)) in run.times.iter().zip(&normal).enumerate() {
         crate::plot::heat_map(
             &dir.join(format!("frame_{k:06}.png")),
@@ -551,10 +547,18 @@ pub fn write_frames(plane_file: &Path, dir: &Path) -> Result<usize, CouplerError
 /// # Errors
 /// The first plane's failure.
 pub fn write_all_frames(out: &Path) -> Result<Vec<PathBuf>, CouplerError> {
-    let Ok(entries) = std::fs::read_dir(out) else {
-        return Ok(Vec::new());
-    };
-    let mut files: Vec<PathBuf> = entries
+    let mut drawn = Vec::new();
+    for f in plane_files(out).unwrap_or_default() {
+        let dir = out.join(format!("plane_{}", plane_name(&f)));
+        write_frames(&f, &dir)?;
+        drawn.push(dir);
+    }
+    Ok(drawn)
+}
+
+/// The plane files (`fluid_plane_<name>.h5`) of the run directory `dir`, by name.
+fn plane_files(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.file_name()
@@ -563,19 +567,15 @@ pub fn write_all_frames(out: &Path) -> Result<Vec<PathBuf>, CouplerError> {
         })
         .collect();
     files.sort();
-    let mut drawn = Vec::new();
-    for f in files {
-        let name = f
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .and_then(|s| s.strip_prefix("fluid_plane_"))
-            .unwrap_or("plane")
-            .to_owned();
-        let dir = out.join(format!("plane_{name}"));
-        write_frames(&f, &dir)?;
-        drawn.push(dir);
-    }
-    Ok(drawn)
+    Ok(files)
+}
+
+/// The plane's name in a plane file's name.
+fn plane_name(file: &Path) -> &str {
+    file.file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.strip_prefix("fluid_plane_"))
+        .unwrap_or("plane")
 }
 
 /// The run's plane file: `path` itself, or in a run directory its one
@@ -595,16 +595,7 @@ pub fn run_plane_file(path: &Path, plane: Option<&str>) -> Result<PathBuf, Coupl
             Err(output_err(&f, "no such plane file in the run"))
         };
     }
-    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| output_err(path, e.to_string()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("fluid_plane_") && n.ends_with(".h5"))
-        })
-        .collect();
-    found.sort();
+    let mut found = plane_files(path).map_err(|e| output_err(path, e.to_string()))?;
     match found.len() {
         1 => Ok(found.remove(0)),
         0 => Err(output_err(
@@ -618,7 +609,7 @@ pub fn run_plane_file(path: &Path, plane: Option<&str>) -> Result<PathBuf, Coupl
                 found.len(),
                 found
                     .iter()
-                    .filter_map(|p| p.file_stem()?.to_str()?.strip_prefix("fluid_plane_"))
+                    .map(|p| plane_name(p))
                     .collect::<Vec<_>>()
                     .join(", ")
             ),
