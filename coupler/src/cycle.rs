@@ -233,25 +233,21 @@ impl CycleFigures {
         let open = spec.open_fraction * q_peak;
         f.t_open = s.q.iter().position(|&q| q > open).map(t);
         f.t_close = (k_peak..n).find(|&k| s.q[k] < open).map(t);
-        if let Some(e) = s.eoa {
-            let band: Vec<f64> = (0..n.min(e.len()))
+        // The mean of `x` over peak systole (Q ≥ peak_band × the peak), and its step count.
+        let peak_mean = |x: &[f64]| {
+            let band: Vec<f64> = (0..n.min(x.len()))
                 .filter(|&k| s.q[k] >= spec.peak_band * q_peak)
-                .map(|k| e[k])
+                .map(|k| x[k])
                 .collect();
-            if !band.is_empty() {
-                f.eoa_peak_systole = Some(band.iter().sum::<f64>() / band.len() as f64);
-            }
-            f.eoa_peak_steps = band.len();
+            let mean = (!band.is_empty()).then(|| band.iter().sum::<f64>() / band.len() as f64);
+            (mean, band.len())
+        };
+        if let Some(e) = s.eoa {
+            (f.eoa_peak_systole, f.eoa_peak_steps) = peak_mean(e);
             f.eoa_at_peak_flow = e.get(k_peak).copied();
         }
         if let Some(a) = s.open_area {
-            let band: Vec<f64> = (0..n.min(a.len()))
-                .filter(|&k| s.q[k] >= spec.peak_band * q_peak)
-                .map(|k| a[k])
-                .collect();
-            if !band.is_empty() {
-                f.open_area_peak_systole = Some(band.iter().sum::<f64>() / band.len() as f64);
-            }
+            f.open_area_peak_systole = peak_mean(a).0;
         }
         let [d0, d1] = spec.diastole();
         let in_diastole = |k: usize| (d0..=d1).contains(&t(k));

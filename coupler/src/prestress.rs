@@ -355,12 +355,7 @@ pub fn rigid_wall_traction(
         .and_then(|d| d.read_raw())
         .unwrap_or_default();
     drop(f);
-    let mut resultant = [0.0; 3];
-    for node in last.chunks(3) {
-        for c in 0..3 {
-            resultant[c] += node[c];
-        }
-    }
+    let resultant = resultant(last);
     let nodes = len / 3;
     let write = || -> hdf5::Result<()> {
         let out = hdf5::File::create(traction)?;
@@ -403,13 +398,18 @@ pub fn read_traction(path: &Path) -> Result<(usize, [f64; 3]), CouplerError> {
         .dataset("lumen_force")
         .and_then(|d| d.read_raw())
         .map_err(err)?;
-    let mut resultant = [0.0; 3];
-    for node in all.chunks_exact(3) {
+    Ok((all.len() / 3, resultant(&all)))
+}
+
+/// Σ of the nodal forces (3 per node), dyn.
+fn resultant(forces: &[f64]) -> [f64; 3] {
+    let mut r = [0.0; 3];
+    for node in forces.chunks_exact(3) {
         for c in 0..3 {
-            resultant[c] += node[c];
+            r[c] += node[c];
         }
     }
-    Ok((all.len() / 3, resultant))
+    r
 }
 
 #[cfg(test)]

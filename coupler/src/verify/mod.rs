@@ -58,8 +58,8 @@ impl Setup {
     }
 
     /// Runs a case into `out/<tag>` with processes; the summary, or the error with the summary.
-    /// A case with a `[design]` has it built into `out/<tag>/design` first, as `valsalva run`
-    /// does.
+    /// The case is prepared as `valsalva run` prepares it ([`crate::run::prepare`]): its
+    /// `[design]` built into `out/<tag>/design`, its `[prestress]` computed.
     pub fn run(&self, case: &Case, tag: &str) -> Result<Summary, (String, Summary)> {
         let opts = RunOptions {
             out_dir: self.out.join(tag),
