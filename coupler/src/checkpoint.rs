@@ -105,8 +105,25 @@ fn case_text(case: &Case) -> String {
     toml::to_string(&v).unwrap_or_default()
 }
 
-/// The first entry where `a` and `b` differ (a dotted path, arrays indexed), with both values.
-fn first_difference(path: &str, a: &toml::Value, b: &toml::Value) -> Option<String> {
+/// The keys of iteration caps (Newton, coupling, GMRES, prestress): a resumed run may change
+/// them. Raising a cap leaves every iterate the same until the old cap would have been
+/// reached, so that a run stopped by a cap can be given more iterations and go on from its
+/// last checkpoint; any other change is another case.
+pub const ITERATION_CAPS: [&str; 4] = [
+    "max_iterations",
+    "max_newton_iterations",
+    "max_iter",
+    "max_gmres",
+];
+
+/// The first entry where `a` and `b` differ (a dotted path, arrays indexed), with both values;
+/// an iteration cap ([`ITERATION_CAPS`]) that differs is not one, but is listed in `caps`.
+fn first_difference(
+    path: &str,
+    a: &toml::Value,
+    b: &toml::Value,
+    caps: &mut Vec<String>,
+) -> Option<String> {
     use toml::Value as V;
     let show = |v: Option<&V>| v.map_or("absent".to_owned(), ToString::to_string);
     match (a, b) {
@@ -118,8 +135,18 @@ fn first_difference(path: &str, a: &toml::Value, b: &toml::Value) -> Option<Stri
                 } else {
                     format!("{path}.{k}")
                 };
-                match (x.get(k), y.get(k)) {
-                    (Some(u), Some(w)) => first_difference(&p, u, w),
+                let (u, w) = (x.get(k), y.get(k));
+                if ITERATION_CAPS.contains(&k.as_str())
+                    && u.is_none_or(V::is_integer)
+                    && w.is_none_or(V::is_integer)
+                {
+                    if u != w {
+                        caps.push(format!("`{p}` {} → {}", show(u), show(w)));
+                    }
+                    return None;
+                }
+                match (u, w) {
+                    (Some(u), Some(w)) => first_difference(&p, u, w, caps),
                     (u, w) => Some(format!("`{p}` is {} there, {} here", show(u), show(w))),
                 }
             })
@@ -128,7 +155,7 @@ fn first_difference(path: &str, a: &toml::Value, b: &toml::Value) -> Option<Stri
             .iter()
             .zip(y)
             .enumerate()
-            .find_map(|(i, (u, w))| first_difference(&format!("{path}[{i}]"), u, w)),
+            .find_map(|(i, (u, w))| first_difference(&format!("{path}[{i}]"), u, w, caps)),
         // (A NaN in a case, e.g. a table, is the same NaN on resume.)
         (V::Float(x), V::Float(y)) if x.is_nan() && y.is_nan() => None,
         _ if a == b => None,
@@ -172,11 +199,12 @@ impl Checkpoint {
     }
 
     /// Refuses a checkpoint of another case or another program version, naming the
-    /// difference (the first entry of the case that differs).
+    /// difference (the first entry of the case that differs). Returns the iteration caps
+    /// that the case changes ([`ITERATION_CAPS`]: allowed), each as "`path` old → new".
     ///
     /// # Errors
     /// [`CouplerError::Checkpoint`].
-    pub fn check_against(&self, case: &Case) -> Result<(), CouplerError> {
+    pub fn check_against(&self, case: &Case) -> Result<Vec<String>, CouplerError> {
         let here = env!("CARGO_PKG_VERSION");
         if self.program != here {
             return Err(CouplerError::Checkpoint(format!(
@@ -194,13 +222,14 @@ impl Checkpoint {
             .map_err(|e| CouplerError::Checkpoint(format!("its case text: {e}")))?;
         let ours: toml::Value = toml::from_str(&case_text(case))
             .map_err(|e| CouplerError::Checkpoint(format!("the case text: {e}")))?;
-        if let Some(d) = first_difference("", &theirs, &ours) {
+        let mut caps = Vec::new();
+        if let Some(d) = first_difference("", &theirs, &ours, &mut caps) {
             return Err(CouplerError::Checkpoint(format!(
                 "of another version of case `{}`: {d}",
                 self.case
             )));
         }
-        Ok(())
+        Ok(caps)
     }
 
     /// Puts the values back into `fields` (every field's length already negotiated), marking
@@ -425,6 +454,41 @@ mod tests {
         old.program = "0.0.1".into();
         let e = old.check_against(&case()).unwrap_err().to_string();
         assert!(e.contains("valsalva 0.0.1"), "{e}");
+    }
+
+    /// A run stopped by an iteration cap may be resumed with a larger one (its iterates are
+    /// the same until the old cap); a tolerance, or a cap given as another type, is another
+    /// case.
+    #[test]
+    fn a_resumed_run_may_change_iteration_caps_and_nothing_else() {
+        let c = Checkpoint::take(&case(), 3, 0.03, 0.0, &[], &Summary::default(), 3);
+        assert!(c.check_against(&case()).unwrap().is_empty());
+        let mut raised = case();
+        raised.coupling.max_iterations += 20;
+        raised.participant[0]
+            .params
+            .insert("max_newton_iterations".into(), toml::Value::Integer(60));
+        let caps = c.check_against(&raised).unwrap();
+        assert_eq!(caps.len(), 2, "{caps:?}");
+        assert!(
+            caps.iter().any(|s| s.contains("`coupling.max_iterations`")),
+            "{caps:?}"
+        );
+        assert!(
+            caps.iter()
+                .any(|s| s.contains("`participant[0].params.max_newton_iterations` absent → 60")),
+            "{caps:?}"
+        );
+        let mut tighter = case();
+        tighter.coupling.convergence[0].relative *= 0.5;
+        let e = c.check_against(&tighter).unwrap_err().to_string();
+        assert!(e.contains("coupling.convergence[0].relative"), "{e}");
+        let mut typed = case();
+        typed.participant[0]
+            .params
+            .insert("max_iterations".into(), toml::Value::String("60".into()));
+        let e = c.check_against(&typed).unwrap_err().to_string();
+        assert!(e.contains("params.max_iterations"), "{e}");
     }
 
     /// The run keeps the case as given (its `[design]`, `"$design/…"` parameters), and

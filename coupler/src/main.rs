@@ -131,6 +131,10 @@ enum Cmd {
         /// Output directory of the runs.
         #[arg(long, default_value = "out/verify")]
         out: PathBuf,
+        /// Continue each run from its last checkpoint in the output directory, if it has one
+        /// (the case must be the same), and judge the whole run.
+        #[arg(long)]
+        resume: bool,
     },
     /// Build a valve design (root, wall, leaflets) from a case's `[design]` table (default: the
     /// paper's x* on the default root) and write its geometry file, STL, IGES, XDMF and
@@ -358,7 +362,8 @@ fn main() -> ExitCode {
             json,
             cases,
             out,
-        } => coupler::verify::main(&names, quick, json, cases, &out),
+            resume,
+        } => coupler::verify::main(&names, quick, json, cases, &out, resume),
         Cmd::Design { case, out } => design(case.as_deref(), &out),
         Cmd::ComparePlane {
             run,

@@ -279,7 +279,8 @@ pub fn results_collection(out: &Path) -> Result<Option<PathBuf>, iga::IgaError> 
 /// The stem of the results collection.
 const RESULTS_STEM: &str = "results";
 
-/// The last complete checkpoint in `out` and its directory, checked against `case`.
+/// The last complete checkpoint in `out` and its directory, checked against `case` (which
+/// may change iteration caps only: [`crate::checkpoint::ITERATION_CAPS`]).
 ///
 /// # Errors
 /// [`CouplerError::Checkpoint`]: none there, or of another case or version (the difference
@@ -502,6 +503,10 @@ fn drive(
             "valsalva: resumed from the checkpoint of step {} (t = {:e} s)",
             c.step, c.t
         );
+        let caps = c.check_against(case).unwrap_or_default();
+        if !caps.is_empty() {
+            eprintln!("valsalva: iteration caps changed: {}", caps.join(", "));
+        }
     }
     for n in first..steps {
         crate::signals::check()?;

@@ -130,6 +130,7 @@ pub fn verify_setup(name: &str) -> coupler::verify::Setup {
         cases: verify_cases(),
         out: scratch(name),
         bin_dir: Some(bin_dir()),
+        resume: false,
     }
 }
 

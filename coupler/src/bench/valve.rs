@@ -240,6 +240,7 @@ pub fn main(
         cases: crate::verify::default_cases(),
         out: out.into(),
         bin_dir: None,
+        resume: false,
     };
     match setup.run(&c, "valve-step") {
         Ok(sum) => {

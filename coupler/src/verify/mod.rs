@@ -50,6 +50,10 @@ pub struct Setup {
     pub out: PathBuf,
     /// Participant programs (default: next to the running executable).
     pub bin_dir: Option<PathBuf>,
+    /// Continue each run from its last checkpoint in `out/<tag>` when it has one
+    /// (`valsalva verify --resume`: a long verification stopped part-way goes on, and is judged
+    /// on the whole run).
+    pub resume: bool,
 }
 
 impl Setup {
@@ -61,12 +65,14 @@ impl Setup {
     /// The case is prepared as `valsalva run` prepares it ([`crate::run::prepare`]): its
     /// `[design]` built into `out/<tag>/design`, its `[prestress]` computed.
     pub fn run(&self, case: &Case, tag: &str) -> Result<Summary, (String, Summary)> {
+        let out_dir = self.out.join(tag);
+        let resume = self.resume && crate::checkpoint::latest(&out_dir).is_some();
         let opts = RunOptions {
-            out_dir: self.out.join(tag),
+            out_dir,
             run_id: None,
             progress: false,
             timeout: Some(120.0),
-            resume: false,
+            resume,
         };
         let mut launcher =
             ProcessLauncher::new(self.bin_dir.clone(), protocol::ipc::default_root());
@@ -559,11 +565,13 @@ pub fn main(
     json: bool,
     cases: Option<PathBuf>,
     out: &Path,
+    resume: bool,
 ) -> ExitCode {
     let setup = Setup {
         cases: cases.unwrap_or_else(default_cases),
         out: out.into(),
         bin_dir: None,
+        resume,
     };
     let names: Vec<String> = if names.is_empty() {
         CHECKS.iter().map(|s| s.to_string()).collect()
