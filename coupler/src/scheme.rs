@@ -184,10 +184,12 @@ impl Engine<'_> {
                     let s = &mut self.peers.list[i].summary;
                     s.timings = timings;
                     for q in quantities {
+                        // A quantity first reported after step 0 (e.g. by a newer participant
+                        // after `--resume`) is NaN before: every series is aligned with the steps.
                         self.summary
                             .series
                             .entry(format!("{name}.{}", q.name))
-                            .or_default()
+                            .or_insert_with(|| vec![f64::NAN; step as usize])
                             .push(q.value);
                         s.quantities.insert(q.name, q.value);
                     }

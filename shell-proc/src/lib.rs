@@ -70,6 +70,17 @@ pub enum ShellError {
         /// Why it stopped.
         detail: String,
     },
+    /// A dynamic step failed from its guess (the predictor) and again from the last accepted
+    /// displacement ([`Shell::step`](shell::Shell::step)).
+    #[error(
+        "the step failed from its predictor ({guess}) and from the last accepted displacement ({accepted})"
+    )]
+    Step {
+        /// The failure from the guess.
+        guess: Box<ShellError>,
+        /// The failure from the accepted displacement.
+        accepted: Box<ShellError>,
+    },
     /// Contact failed: a leaflet passed through another.
     #[error("contact failed: {detail}")]
     Contact {

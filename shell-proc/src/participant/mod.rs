@@ -392,6 +392,8 @@ pub struct ShellParticipant {
     out_dir: PathBuf,
     writer: Option<(Tessellation, XdmfWriter)>,
     last_iterations: usize,
+    /// Whether the last solve was restarted from the accepted displacement.
+    last_restarted: bool,
     /// The attachment gap of the last coupling iteration (n + αf, cm).
     last_gap: crate::shell::AttachmentGap,
     /// The end time of the last accepted step (a checkpoint's time).
@@ -418,6 +420,7 @@ impl ShellParticipant {
             out_dir: PathBuf::from(&cfg.out_dir),
             writer: None,
             last_iterations: 0,
+            last_restarted: false,
             last_gap: Default::default(),
             t_accepted: 0.0,
             orifice: None,
@@ -661,6 +664,7 @@ impl Subsolver for ShellParticipant {
                 )
             })?;
         self.last_iterations = info.residuals.len().saturating_sub(1);
+        self.last_restarted = info.restarted;
         let af = step.alpha.alpha_f;
         let u: Vec<f64> = (0..prev.u.len())
             .map(|i| prev.u[i] + af * (next.u[i] - prev.u[i]))
@@ -717,6 +721,12 @@ impl Subsolver for ShellParticipant {
             Quantity {
                 name: "newton_iterations".into(),
                 value: self.last_iterations as f64,
+            },
+            // 1 when the accepted solve failed from the predictor and was solved from the
+            // last accepted displacement ([`Shell::step`]).
+            Quantity {
+                name: "newton_restarted".into(),
+                value: f64::from(u8::from(self.last_restarted)),
             },
             Quantity {
                 name: "contact_crossings".into(),

@@ -39,6 +39,9 @@ pub struct NewtonInfo {
     pub residuals: Vec<f64>,
     /// Seconds in assembly and in the linear solves.
     pub seconds: (f64, f64),
+    /// Whether a dynamic step failed from its guess and was solved from the last accepted
+    /// displacement instead ([`Shell::step`]); `residuals` are the second solve's.
+    pub restarted: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -190,6 +193,7 @@ impl Shell {
         Ok(NewtonInfo {
             residuals: vec![norm],
             seconds,
+            restarted: false,
         })
     }
 
@@ -362,8 +366,15 @@ impl Shell {
     /// One generalized-α step from `prev` to `next` (`next.u` holds the initial guess, e.g.
     /// [`predict`]); `loads` act at n+αf.
     ///
+    /// A guess from which Newton fails is given up for the last accepted displacement
+    /// `prev.u`, and the step solved again from there (`restarted` in the info): the
+    /// same-velocity predictor uₙ + Δt vₙ + … can turn an element inside out where a leaflet
+    /// moves fast against a stiff constraint (its extension held to the wall, a leaflet
+    /// stopped by contact), while uₙ is a configuration the shell was in.
+    ///
     /// # Errors
-    /// As [`solve_static`](Self::solve_static).
+    /// As [`solve_static`](Self::solve_static); [`ShellError::Step`] with both failures when
+    /// the step fails from the guess and from `prev.u`.
     pub fn step(
         &mut self,
         prev: &State,
@@ -373,12 +384,22 @@ impl Shell {
         loads: &Loads,
         params: &NewtonParams,
     ) -> Result<NewtonInfo, ShellError> {
-        let info = self.newton(
-            &mut next.u,
-            loads,
-            params,
-            Time::Dynamic { prev, dt, alpha },
-        )?;
+        let time = Time::Dynamic { prev, dt, alpha };
+        let info = match self.newton(&mut next.u, loads, params, time) {
+            Ok(info) => info,
+            Err(from_guess) if next.u != prev.u => {
+                next.u.copy_from_slice(&prev.u);
+                let mut info =
+                    self.newton(&mut next.u, loads, params, time)
+                        .map_err(|from_prev| ShellError::Step {
+                            guess: Box::new(from_guess),
+                            accepted: Box::new(from_prev),
+                        })?;
+                info.restarted = true;
+                info
+            }
+            Err(e) => return Err(e),
+        };
         next.complete_step(prev, dt, alpha);
         Ok(info)
     }
@@ -404,6 +425,7 @@ impl Shell {
             Ok(info) => Ok(NewtonInfo {
                 residuals: info.residuals,
                 seconds,
+                restarted: false,
             }),
             Err(NewtonError::NoConvergence {
                 iterations,

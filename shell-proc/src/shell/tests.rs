@@ -540,3 +540,101 @@ fn the_implicit_penalty_converges_the_block_iteration_and_follows_the_drag_law()
     assert!(passes.iter().all(|&p| p <= 2), "{passes:?}");
     assert!((v.last().unwrap() - 10.0).abs() < 1e-6, "{v:?}");
 }
+
+/// A free leaflet-like plate (Fung c₀ 2e6, c₁ 2e5, c₂ 100, ρ 1, 0.0386 cm) flat and at rest
+/// in shape with a violent corrugating velocity: neighbouring columns of control points move up
+/// and down at 300 cm/s, plus a drift (5, 0, 2) cm/s. Over Δt = 10 ms the same-velocity
+/// predictor uₙ + Δt vₙ is inadmissible (the corrugation's stretch overflows Fung's
+/// exponential), while the stiff bending modes of that wavelength (ω Δt ≈ 50, damped by
+/// ρ∞ = 0.5) keep the true step near uₙ: [`Shell::step`] gives the predictor up, solves from
+/// uₙ, and the step conserves the linear momentum (no loads: 1ᵀM v is kept by
+/// generalized-α exactly) to round-off.
+#[test]
+fn a_step_whose_predictor_is_inadmissible_is_solved_from_the_accepted_displacement() {
+    let s = NurbsSurface::tensor(&segment(1.0), &segment(1.0), |x, y| [x[0], y[0], 0.0]).unwrap();
+    let s = refine(s, 3, 3, 3);
+    let mut shell = Shell::new(
+        vec![Patch {
+            name: "p".into(),
+            surface: s,
+            edges: BTreeMap::new(),
+        }],
+        Section::new(Material::fung(2.0e6, 2.0e5, 100.0).unwrap(), 0.0386, 3),
+        1.0,
+        0.0,
+        &[],
+    )
+    .unwrap();
+    let nn = shell.num_nodes();
+    let (dt, alpha) = (1e-2, GenAlpha::from_rho_inf(0.5));
+    let mut prev = State::zeros(3 * nn);
+    for i in 0..nn {
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        prev.v[3 * i] = 5.0;
+        prev.v[3 * i + 2] = 300.0 * sign + 2.0;
+    }
+    // At rest in shape no force acts: a = 0 is the consistent start.
+    let guess = predict(&prev, dt, alpha);
+    let inadmissible = match shell.residual(&guess.u, &Loads::default()) {
+        Err(e) => matches!(
+            e,
+            ShellError::Degenerate { .. } | ShellError::Element { .. }
+        ),
+        Ok(r) => r.iter().any(|x| !x.is_finite()),
+    };
+    assert!(
+        inadmissible,
+        "the predictor must be inadmissible for this test"
+    );
+    let mut next = guess.clone();
+    let info = shell
+        .step(
+            &prev,
+            &mut next,
+            dt,
+            alpha,
+            &Loads::default(),
+            &NewtonParams::default(),
+        )
+        .unwrap();
+    assert!(info.restarted);
+    let last = *info.residuals.last().unwrap();
+    assert!(last <= 1e-8 * info.residuals[0], "{:?}", info.residuals);
+    // Linear momentum, each component: 1ᵀ M v before and after.
+    let momentum = |v: &[f64]| -> [f64; 3] {
+        let mut mv = vec![0.0; v.len()];
+        shell.mass.mul_vec(v, &mut mv);
+        std::array::from_fn(|c| mv.iter().skip(c).step_by(3).sum())
+    };
+    let (p0, p1) = (momentum(&prev.v), momentum(&next.v));
+    let scale = momentum(&prev.v.iter().map(|x| x.abs()).collect::<Vec<_>>())
+        .into_iter()
+        .fold(0.0, f64::max);
+    for c in 0..3 {
+        assert!(
+            // Reached: 2.7e-17 of the scale.
+            (p1[c] - p0[c]).abs() <= 1e-15 * scale,
+            "component {c}: {} → {} (scale {scale})",
+            p0[c],
+            p1[c]
+        );
+    }
+    // The drift (5, 0, 2) cm/s is the mass centre's velocity before and after.
+    let mass = momentum(&vec![1.0; 3 * nn])[0];
+    assert!((p0[0] / mass - 5.0).abs() < 1e-9 && (p0[2] / mass - 2.0).abs() < 1e-9);
+    // The corrugating modes are stiff: the step stays near uₙ, far from the predictor
+    // (reached: 1.68 cm against 18.0 in the node norm).
+    let dist = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let moved = dist(&next.u, &prev.u);
+    assert!(
+        moved < 0.2 * dist(&guess.u, &prev.u),
+        "moved {moved} against the predictor's {}",
+        dist(&guess.u, &prev.u)
+    );
+}
