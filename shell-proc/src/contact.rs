@@ -163,7 +163,15 @@ impl Grid {
         let c = self.key(y);
         (-1..=1)
             .flat_map(move |dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| [dx, dy, dz])))
-            .filter_map(move |d| self.cells.get(&[c[0] + d[0], c[1] + d[1], c[2] + d[2]]))
+            // (Saturating: a Newton trial far out, which the line search is about to refuse,
+            // has keys at the ends of i64.)
+            .filter_map(move |d| {
+                self.cells.get(&[
+                    c[0].saturating_add(d[0]),
+                    c[1].saturating_add(d[1]),
+                    c[2].saturating_add(d[2]),
+                ])
+            })
             .flatten()
             .copied()
     }
@@ -195,6 +203,25 @@ pub fn pair_response(xa: &V3, xb: &V3, ww: f64, p: &ContactParams) -> (f64, V3, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A Newton trial far out (coordinates near f64::MAX, keys at the ends of i64) finds no
+    /// neighbours instead of overflowing; the points near the origin still find theirs.
+    #[test]
+    fn points_far_out_have_no_neighbours_and_do_not_overflow() {
+        let x = vec![
+            [0.0, 0.0, 0.0],
+            [0.01, 0.0, 0.0],
+            [f64::MAX, -f64::MAX, 1e300],
+        ];
+        let g = Grid::new(&x, 0.05);
+        let mut near0: Vec<usize> = g.near(&x[0]).collect();
+        near0.sort_unstable();
+        assert_eq!(near0, vec![0, 1]);
+        // (At the saturated ends a cell may be visited more than once: harmless for the
+        // nearest-point search.)
+        assert!(g.near(&x[2]).all(|b| b == 2));
+        assert_eq!(g.near(&[-f64::MAX, f64::MAX, -1e300]).count(), 0);
+    }
 
     /// Cell-centred points of an `n` × `m` grid over [x0, x0 + a] × [0, 1] at height z, with
     /// their normals (+z), reaches and patch.
