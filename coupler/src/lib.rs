@@ -75,6 +75,7 @@ mod progress;
 pub mod run;
 mod scheme;
 pub mod signals;
+pub mod study;
 pub mod supervisor;
 pub mod verify;
 

@@ -136,6 +136,29 @@ enum Cmd {
         #[arg(long)]
         resume: bool,
     },
+    /// Run a design study: every design of STUDY.toml's space evaluated (quasi-steady pair or
+    /// cardiac cycle), `jobs` at once, into DIR/designs/; the table DIR/study.csv and .json,
+    /// the plots DIR/eoa-ca.png and DIR/parameters.png. Designs already done are skipped.
+    Study {
+        /// The study file (see the `coupler::study` docs).
+        study: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Designs at once (default: the study's `jobs`, else one per two cores and 4 GiB).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run the designs that failed before again.
+        #[arg(long)]
+        retry_failed: bool,
+        /// Evaluate this one design (its index) and stop: what each process of the study
+        /// (and each Slurm array task) runs.
+        #[arg(long)]
+        design: Option<usize>,
+        /// Directory of the participant programs (default: next to this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
     /// Build a valve design (root, wall, leaflets) from a case's `[design]` table (default: the
     /// paper's x* on the default root) and write its geometry file, STL, IGES, XDMF and
     /// metrics.
@@ -365,6 +388,14 @@ fn main() -> ExitCode {
             resume,
         } => coupler::verify::main(&names, quick, json, cases, &out, resume),
         Cmd::Design { case, out } => design(case.as_deref(), &out),
+        Cmd::Study {
+            study,
+            out,
+            jobs,
+            retry_failed,
+            design,
+            bin_dir,
+        } => study_cmd(&study, &out, jobs, retry_failed, design, bin_dir),
         Cmd::ComparePlane {
             run,
             measured,
@@ -543,5 +574,104 @@ struct RemoveOnDrop(std::path::PathBuf);
 impl Drop for RemoveOnDrop {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// `valsalva study`.
+fn study_cmd(
+    file: &std::path::Path,
+    out: &std::path::Path,
+    jobs: Option<usize>,
+    retry_failed: bool,
+    design: Option<usize>,
+    bin_dir: Option<PathBuf>,
+) -> ExitCode {
+    use coupler::study;
+    run::install_signal_handlers();
+    let s = match study::Study::load(file) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("valsalva: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(id) = design {
+        let Some(d) = s.designs.iter().find(|d| d.id == id) else {
+            eprintln!(
+                "valsalva: error: {}: no design {id} (the study has {})",
+                file.display(),
+                s.designs.len()
+            );
+            return ExitCode::from(2);
+        };
+        return match study::evaluate(&s, d, out, bin_dir) {
+            Ok(r) => {
+                eprintln!(
+                    "valsalva study: design {id} (x1, x2, x3) = ({}, {}, {}): {}; EOA {} cm², CA {} cm², {:.0} s",
+                    r.x1,
+                    r.x2,
+                    r.x3,
+                    r.status,
+                    r.eoa.map_or("-".into(), |v| format!("{v:.3}")),
+                    r.ca.map_or("-".into(), |v| format!("{v:.3}")),
+                    r.wall_time
+                );
+                if r.status.starts_with("failed") {
+                    ExitCode::FAILURE
+                } else {
+                    ExitCode::SUCCESS
+                }
+            }
+            Err(e) => {
+                eprintln!("valsalva: error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
+    let jobs = jobs.or(s.info.jobs).unwrap_or_else(study::default_jobs);
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("valsalva: error: cannot find this program: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    eprintln!(
+        "valsalva study: {} designs, {jobs} at once; results in {}",
+        s.designs.len(),
+        out.display()
+    );
+    match study::run(&s, out, jobs, retry_failed, &exe) {
+        Ok(info) => {
+            eprintln!(
+                "valsalva study: {} designs evaluated, {} done before; the table in {}",
+                info.evaluated,
+                info.skipped,
+                out.join("study.csv").display()
+            );
+            for (id, status) in &info.failed {
+                eprintln!("valsalva study: design {id} {status}");
+            }
+            if info.failed.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!(
+                    "valsalva study: {} designs failed; `--retry-failed` runs them again",
+                    info.failed.len()
+                );
+                ExitCode::FAILURE
+            }
+        }
+        Err(e) => {
+            eprintln!(
+                "valsalva: error: {e}; the designs done so far are in {}",
+                out.display()
+            );
+            if matches!(e, coupler::CouplerError::Interrupted(_)) {
+                ExitCode::from(130)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
     }
 }

@@ -241,3 +241,118 @@ pub fn heat_map(
     }
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
 }
+
+/// A named set of points of a [`ScatterPanel`]: (legend, points, joined in order).
+pub type PointSet<'a> = (&'a str, Vec<(f64, f64)>, bool);
+
+/// One scatter panel: a title, axis labels and named sets of points, each drawn as dots, or
+/// as dots joined in order.
+pub struct ScatterPanel<'a> {
+    /// Caption.
+    pub title: &'a str,
+    /// The x axis, e.g. "CA, cm²".
+    pub x_label: &'a str,
+    /// The y axis.
+    pub y_label: &'a str,
+    /// (legend, points, joined).
+    pub sets: Vec<PointSet<'a>>,
+}
+
+/// Draws `panels` on a grid of `cols` columns into the PNG `path` (through a temporary
+/// file, as [`time_series`]); points that are not finite are left out.
+///
+/// # Errors
+/// [`CouplerError::Output`] naming the file.
+pub fn scatter(path: &Path, cols: usize, panels: &[ScatterPanel<'_>]) -> Result<(), CouplerError> {
+    let err = |d: String| CouplerError::Output {
+        path: path.display().to_string(),
+        detail: d,
+    };
+    let text = font();
+    let cols = cols.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(cols).max(1);
+    let tmp = path.with_extension("png.tmp.png");
+    {
+        let root =
+            BitMapBackend::new(&tmp, (480 * cols as u32, 400 * rows as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let areas = root.split_evenly((rows, cols));
+        for (panel, area) in panels.iter().zip(&areas) {
+            let pts = || {
+                panel
+                    .sets
+                    .iter()
+                    .flat_map(|s| s.1.iter().copied())
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+            };
+            let range = |f: &dyn Fn((f64, f64)) -> f64| {
+                let lo = pts().map(f).fold(f64::INFINITY, f64::min);
+                let hi = pts().map(f).fold(f64::NEG_INFINITY, f64::max);
+                if lo.is_finite() && hi > lo {
+                    let pad = 0.08 * (hi - lo);
+                    (lo - pad, hi + pad)
+                } else if lo.is_finite() {
+                    (lo - 0.5 * lo.abs().max(1e-3), lo + 0.5 * lo.abs().max(1e-3))
+                } else {
+                    (0.0, 1.0)
+                }
+            };
+            let (x0, x1) = range(&|p| p.0);
+            let (y0, y1) = range(&|p| p.1);
+            let mut b = ChartBuilder::on(area);
+            b.margin(12);
+            if text {
+                b.caption(panel.title, ("sans-serif", 18))
+                    .x_label_area_size(40)
+                    .y_label_area_size(55);
+            }
+            let mut chart = b
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| err(e.to_string()))?;
+            if text {
+                chart
+                    .configure_mesh()
+                    .x_desc(panel.x_label)
+                    .y_desc(panel.y_label)
+                    .label_style(("sans-serif", 13))
+                    .draw()
+                    .map_err(|e| err(e.to_string()))?;
+            }
+            for (k, (name, points, joined)) in panel.sets.iter().enumerate() {
+                let c = COLOURS[k % COLOURS.len()];
+                let finite: Vec<(f64, f64)> = points
+                    .iter()
+                    .copied()
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .collect();
+                if *joined {
+                    chart
+                        .draw_series(LineSeries::new(finite.clone(), c.stroke_width(2)))
+                        .map_err(|e| err(e.to_string()))?;
+                }
+                let s = chart
+                    .draw_series(
+                        finite
+                            .iter()
+                            .map(|&p| Circle::new(p, if *joined { 6 } else { 4 }, c.filled())),
+                    )
+                    .map_err(|e| err(e.to_string()))?;
+                if text {
+                    s.label(*name)
+                        .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+                }
+            }
+            if text && panel.sets.len() > 1 {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 13))
+                    .draw()
+                    .map_err(|e| err(e.to_string()))?;
+            }
+        }
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}

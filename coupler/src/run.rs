@@ -609,6 +609,18 @@ pub fn run_file(
     for s in stubs {
         case.apply_stub(s).map_err(|e| (e.into(), None))?;
     }
+    run_loaded(case, opts, bin_dir)
+}
+
+/// [`run_file`] of a case loaded already (and changed, e.g. by a study's design).
+///
+/// # Errors
+/// As [`run_file`].
+pub fn run_loaded(
+    mut case: Case,
+    opts: &RunOptions,
+    bin_dir: Option<PathBuf>,
+) -> Result<Summary, (CouplerError, Option<Summary>)> {
     // A resumed run's checkpoint is checked before the design is rebuilt over the old one.
     if opts.resume {
         load_checkpoint(&case, &opts.out_dir).map_err(|e| (e, None))?;

@@ -10,4 +10,5 @@ mod in_process;
 mod restart;
 mod shell;
 mod stubs_and_schemes;
+mod study;
 mod verification;

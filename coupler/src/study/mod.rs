@@ -1,0 +1,561 @@
+//! Design studies: `valsalva study STUDY.toml --out DIR` runs one evaluation per leaflet
+//! design (x1, x2, x3) of a design space and gathers the EOA/CA table and its plots (the
+//! paper's §3.4 study of 36 designs, Figs. 11–13).
+//!
+//! A study file names a base case per evaluation and the designs:
+//!
+//! ```toml
+//! [study]
+//! name = "paper-36"
+//! mode = "quasi-steady"      # or "cycle"
+//! jobs = 1                   # designs at once (default: what the cores and memory allow)
+//!
+//! [quasi_steady]             # the paper's Appendix A pair, in the rigid (or deforming) root
+//! closing = "../immersed/closing-valve-m0.toml"   # inlet 0 mmHg: CA
+//! opening = "../immersed/opening-valve-m0.toml"   # inlet 120 mmHg: EOA
+//! average = 10               # the figures are means over the last `average` steps
+//! # steps = 30               # both runs' steps (default: the cases')
+//!
+//! # [cycle]
+//! # case = "../valve/demo.toml"   # the valve over a cardiac cycle: summary.json's `cycle`
+//!
+//! [design]                   # merged over each base case's [design] (e.g. its resolution)
+//! volume = { radial = 3 }
+//!
+//! [space]                    # study::space
+//! x1 = [0.05, 0.25, 0.45]
+//! x2 = [0.1, 0.3, 0.5]
+//! x3 = [0.5, 0.8, 1.1, 1.4]
+//! ```
+//!
+//! **What a design gets.** Its geometry is built first (leaflets only, [`space::admissible`]):
+//! a design the geometry refuses is listed as inadmissible with the reason and not run. An
+//! admissible one is run as `valsalva run` runs a case, with the base case's `[design]` set to
+//! it, into `DIR/designs/design-NNN/<run>/`, and its figures go to
+//! `DIR/designs/design-NNN/result.json` ([`DesignResult`]):
+//! - quasi-steady: the closing run's CA (surface measure, `valve.ca`, and the paper's pair
+//!   count, `valve.ca_pairs`) and regurgitant flow, the opening run's Gorlin EOA and forward
+//!   flow, each the mean over the last `average` steps;
+//! - cycle: the run's cycle figures ([`crate::cycle::CycleFigures`]: the EOA at peak
+//!   systole, the largest CA over diastole, opening and closing times, volumes);
+//! - both: the leaflet metrics of the geometry (area, free-edge length, height, belly depth,
+//!   the largest |Gaussian curvature|: how far the leaflet is from developable, a measure of
+//!   how hard it is to cut from a flat sheet), the status and the wall time.
+//!
+//! **Executors.** Every design is one process, `valsalva study STUDY --out DIR --design N`
+//! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
+//! A study is resumable: a design with a `result.json` is done and skipped (a failed one is
+//! run again with `--retry-failed`); a design whose process was stopped resumes its runs from
+//! their checkpoints, if the base cases write them. Stopping the study (SIGINT/SIGTERM) stops
+//! its designs; if it is killed outright, its designs are killed with it (their results so far
+//! stay).
+//!
+//! **Results.** `DIR/study.csv` and `DIR/study.json` (one row per design, the Pareto rank of
+//! (EOA, CA) among the designs evaluated), `DIR/eoa-ca.png` (EOA against CA, the front
+//! marked) and `DIR/parameters.png` (EOA and CA against each parameter: the paper's trends),
+//! written again after each design completes.
+
+pub mod pareto;
+pub mod results;
+pub mod space;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::CouplerError;
+use crate::case::Case;
+pub use results::DesignResult;
+use space::{DesignPoint, SpaceSpec};
+
+/// How each design is evaluated.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The closing and the opening run (paper Appendix A).
+    QuasiSteady,
+    /// The valve over a cardiac cycle.
+    Cycle,
+}
+
+/// `[study]`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyInfo {
+    /// Its name.
+    pub name: String,
+    /// What it is for.
+    #[serde(default)]
+    pub description: String,
+    /// The evaluation.
+    pub mode: Mode,
+    /// Designs at once on this machine (default: [`default_jobs`]).
+    pub jobs: Option<usize>,
+}
+
+/// `[quasi_steady]`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuasiSteadySpec {
+    /// The closing run (inlet at 0 mmHg): CA.
+    pub closing: PathBuf,
+    /// The opening run (inlet at 120 mmHg): EOA.
+    pub opening: PathBuf,
+    /// Steps averaged at the end of each run.
+    #[serde(default = "default_average")]
+    pub average: usize,
+    /// Steps of both runs (default: the cases').
+    pub steps: Option<u64>,
+}
+
+fn default_average() -> usize {
+    10
+}
+
+/// `[cycle]` of a study.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CycleMode {
+    /// The valve-cycle case.
+    pub case: PathBuf,
+    /// Its steps (default: the case's).
+    pub steps: Option<u64>,
+}
+
+/// The study file.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct StudyFile {
+    study: StudyInfo,
+    quasi_steady: Option<QuasiSteadySpec>,
+    cycle: Option<CycleMode>,
+    design: Option<toml::Table>,
+    space: SpaceSpec,
+}
+
+/// A loaded study: its file, the base cases and the designs.
+#[derive(Clone, Debug)]
+pub struct Study {
+    /// `[study]`.
+    pub info: StudyInfo,
+    /// The study file.
+    pub file: PathBuf,
+    /// The base cases by run name (`closing`, `opening`; or `cycle`), the study's `[design]`
+    /// merged into theirs, and their step counts set.
+    pub runs: Vec<(String, Case)>,
+    /// Steps averaged (quasi-steady).
+    pub average: usize,
+    /// The designs.
+    pub designs: Vec<DesignPoint>,
+}
+
+/// An error of a study file: the file, the entry and what is wrong.
+fn bad(file: &Path, field: &str, detail: impl std::fmt::Display) -> CouplerError {
+    CouplerError::Case(crate::case::CaseError {
+        file: file.into(),
+        field: field.into(),
+        message: detail.to_string(),
+    })
+}
+
+/// Merges `over` into `base`, tables key by key (recursively), anything else replaced.
+fn merge(base: &mut toml::Value, over: &toml::Table) {
+    if let toml::Value::Table(b) = base {
+        for (k, v) in over {
+            match (b.get_mut(k), v) {
+                (Some(bv @ toml::Value::Table(_)), toml::Value::Table(ov)) => merge(bv, ov),
+                _ => {
+                    b.insert(k.clone(), v.clone());
+                }
+            }
+        }
+    }
+}
+
+impl Study {
+    /// Reads a study file, its base cases and its designs.
+    ///
+    /// # Errors
+    /// [`CouplerError::Case`] naming the study file (or a base case) and the entry.
+    pub fn load(path: &Path) -> Result<Self, CouplerError> {
+        let text = std::fs::read_to_string(path).map_err(|e| bad(path, "(file)", e))?;
+        let f: StudyFile = toml::from_str(&text).map_err(|e| {
+            let at = e.span().map_or("(toml)".into(), |s| {
+                format!("line {}", text[..s.start].matches('\n').count() + 1)
+            });
+            bad(path, &at, e.message())
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let load = |field: &str, rel: &Path, steps: Option<u64>| -> Result<Case, CouplerError> {
+            let file = dir.join(rel);
+            if !file.is_file() {
+                return Err(bad(
+                    path,
+                    field,
+                    format!("no such file: {}", file.display()),
+                ));
+            }
+            let mut case = Case::load(&file)?;
+            let Some(d) = &case.design else {
+                return Err(bad(
+                    path,
+                    field,
+                    format!(
+                        "{} has no [design] table: a study sets the design of its base cases",
+                        file.display()
+                    ),
+                ));
+            };
+            if let Some(over) = &f.design {
+                let mut v = toml::Value::try_from(d).map_err(|e| bad(path, "design", e))?;
+                merge(&mut v, over);
+                case.design =
+                    Some(v.try_into().map_err(|e: toml::de::Error| {
+                        bad(path, "design", e.message().to_string())
+                    })?);
+            }
+            if let Some(n) = steps {
+                case.time.steps = Some(n);
+                case.time.end = None;
+            }
+            Ok(case)
+        };
+        let (runs, average) = match f.study.mode {
+            Mode::QuasiSteady => {
+                let q = f.quasi_steady.as_ref().ok_or_else(|| {
+                    bad(
+                        path,
+                        "quasi_steady",
+                        "mode \"quasi-steady\" needs [quasi_steady]",
+                    )
+                })?;
+                if q.average == 0 {
+                    return Err(bad(path, "quasi_steady.average", "must be at least 1"));
+                }
+                let runs = vec![
+                    (
+                        "closing".to_owned(),
+                        load("quasi_steady.closing", &q.closing, q.steps)?,
+                    ),
+                    (
+                        "opening".to_owned(),
+                        load("quasi_steady.opening", &q.opening, q.steps)?,
+                    ),
+                ];
+                for (name, c) in &runs {
+                    if (c.time.n_steps() as usize) < q.average {
+                        return Err(bad(
+                            path,
+                            "quasi_steady.average",
+                            format!(
+                                "{} steps averaged, but the {name} run has {}",
+                                q.average,
+                                c.time.n_steps()
+                            ),
+                        ));
+                    }
+                }
+                (runs, q.average)
+            }
+            Mode::Cycle => {
+                let c = f
+                    .cycle
+                    .as_ref()
+                    .ok_or_else(|| bad(path, "cycle", "mode \"cycle\" needs [cycle]"))?;
+                let case = load("cycle.case", &c.case, c.steps)?;
+                if case.cycle.is_none() {
+                    return Err(bad(
+                        path,
+                        "cycle.case",
+                        format!("{} has no [cycle] table", c.case.display()),
+                    ));
+                }
+                (vec![("cycle".to_owned(), case)], 1)
+            }
+        };
+        if f.study.jobs == Some(0) {
+            return Err(bad(path, "study.jobs", "must be at least 1"));
+        }
+        let designs = f
+            .space
+            .designs()
+            .map_err(|(field, detail)| bad(path, &field, detail))?;
+        Ok(Self {
+            info: f.study,
+            file: path.into(),
+            runs,
+            average,
+            designs,
+        })
+    }
+
+    /// The base `[design]` the designs are set in (the first run's; the others' must agree
+    /// on everything but what the runs differ in, which the geometry does not read).
+    pub fn base_design(&self) -> geometry::design::DesignCase {
+        self.runs[0].1.design.clone().unwrap_or_default()
+    }
+
+    /// Design `id`'s directory in `out`.
+    pub fn design_dir(&self, out: &Path, d: &DesignPoint) -> PathBuf {
+        out.join("designs").join(d.dir_name())
+    }
+}
+
+/// Designs at once on this machine: one per two cores (each design's fluid uses two
+/// threads), at most one per 4 GiB of memory, at least one.
+pub fn default_jobs() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(4.0, |kb| kb / (1024.0 * 1024.0));
+    (cores / 2).min((mem_gib / 4.0) as usize).max(1)
+}
+
+/// The mean of the last `n` values of a series.
+fn mean_last(v: &[f64], n: usize) -> f64 {
+    let tail = &v[v.len().saturating_sub(n)..];
+    tail.iter().sum::<f64>() / tail.len().max(1) as f64
+}
+
+/// Evaluates design `d` of `study` into its directory in `out`: its geometry, its runs (each
+/// resumed from its checkpoint if it has one) and its figures, written as `result.json`.
+/// Returns the result (also when a run failed: its status says why).
+///
+/// # Errors
+/// Only when the result cannot be written.
+pub fn evaluate(
+    study: &Study,
+    d: &DesignPoint,
+    out: &Path,
+    bin_dir: Option<PathBuf>,
+) -> Result<DesignResult, CouplerError> {
+    let t0 = std::time::Instant::now();
+    let dir = study.design_dir(out, d);
+    std::fs::create_dir_all(&dir).map_err(|e| CouplerError::Output {
+        path: dir.display().to_string(),
+        detail: e.to_string(),
+    })?;
+    let mut r = DesignResult::new(d);
+    match space::admissible(&study.base_design(), d.x, &study.runs[0].1.dir) {
+        Err(reason) => r.status = format!("inadmissible: {reason}"),
+        Ok(built) => {
+            r.set_metrics(&built.metrics);
+            match run_design(study, d, &dir, bin_dir, &mut r) {
+                Ok(()) => r.status = "ok".into(),
+                Err(e) => r.status = format!("failed: {e}"),
+            }
+        }
+    }
+    r.wall_time = t0.elapsed().as_secs_f64();
+    r.write(&dir)?;
+    Ok(r)
+}
+
+/// The runs of design `d` into `dir`, their figures into `r`.
+fn run_design(
+    study: &Study,
+    d: &DesignPoint,
+    dir: &Path,
+    bin_dir: Option<PathBuf>,
+    r: &mut DesignResult,
+) -> Result<(), String> {
+    for (name, base) in &study.runs {
+        let mut case = base.clone();
+        let design = case.design.as_mut().expect("checked at load");
+        [design.x1, design.x2, design.x3] = d.x;
+        let out_dir = dir.join(name);
+        let resume = crate::checkpoint::latest(&out_dir).is_some()
+            && crate::run::load_checkpoint(&case, &out_dir).is_ok();
+        let opts = crate::run::RunOptions {
+            out_dir,
+            run_id: None,
+            progress: false,
+            timeout: None,
+            resume,
+        };
+        let sum = crate::run::run_loaded(case, &opts, bin_dir.clone())
+            .map_err(|(e, _)| format!("{name} run: {e}"))?;
+        let get = |k: &str| -> Result<&[f64], String> {
+            sum.series
+                .get(k)
+                .map(Vec::as_slice)
+                .ok_or_else(|| format!("{name} run: no series `{k}`"))
+        };
+        let n = study.average;
+        match name.as_str() {
+            "closing" => {
+                r.ca = Some(mean_last(get("valve.ca")?, n));
+                r.ca_pairs = Some(mean_last(get("valve.ca_pairs")?, n));
+                r.regurgitant_flow = Some(-mean_last(get("fluid.outlet_flow_rate")?, n));
+            }
+            "opening" => {
+                r.eoa = Some(mean_last(get("fluid.gorlin_eoa")?, n));
+                r.forward_flow = Some(mean_last(get("fluid.outlet_flow_rate")?, n));
+            }
+            _ => {
+                let f = sum.cycle.clone().ok_or("cycle run: no cycle figures")?;
+                r.eoa = f.eoa_peak_systole;
+                r.ca = f.ca_max_diastole;
+                r.ca_pairs = f.ca_pairs_max_diastole;
+                r.t_open = f.t_open;
+                r.t_close = f.t_close;
+                r.forward_volume = Some(f.forward_volume);
+                r.regurgitant_volume = Some(f.regurgitant_volume);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What [`run`] did.
+#[derive(Clone, Debug, Default)]
+pub struct StudyInfoOut {
+    /// Designs evaluated by this call.
+    pub evaluated: usize,
+    /// Designs skipped as done.
+    pub skipped: usize,
+    /// Designs that failed (this call or before), with their status.
+    pub failed: Vec<(usize, String)>,
+}
+
+/// Runs the designs of `study` that are not done (a `result.json` with status `ok` or
+/// `inadmissible`, or any status unless `retry_failed`), `jobs` at once, each as a process
+/// `exe study FILE --out OUT --design N`; then writes the table and plots.
+///
+/// # Errors
+/// [`CouplerError::Interrupted`] if a signal stopped the study (its designs are stopped);
+/// [`CouplerError::Spawn`]; output errors.
+pub fn run(
+    study: &Study,
+    out: &Path,
+    jobs: usize,
+    retry_failed: bool,
+    exe: &Path,
+) -> Result<StudyInfoOut, CouplerError> {
+    let mut info = StudyInfoOut::default();
+    let mut todo = Vec::new();
+    for d in &study.designs {
+        match DesignResult::read(&study.design_dir(out, d)) {
+            Some(r) if r.done(retry_failed) => info.skipped += 1,
+            _ => todo.push(d.clone()),
+        }
+    }
+    results::write_table(study, out)?;
+    let mut running: Vec<(DesignPoint, std::process::Child)> = Vec::new();
+    let mut next = 0;
+    loop {
+        if let Err(e) = crate::signals::check() {
+            for (_, c) in &mut running {
+                // SAFETY: plain kill(2) of our own child.
+                unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            }
+            for (_, c) in &mut running {
+                let _ = c.wait();
+            }
+            results::write_table(study, out)?;
+            return Err(e);
+        }
+        while running.len() < jobs.max(1) && next < todo.len() {
+            let d = todo[next].clone();
+            next += 1;
+            let child = spawn_design(study, out, &d, exe)?;
+            eprintln!(
+                "valsalva study: design {} (x1, x2, x3) = ({}, {}, {}) started",
+                d.id, d.x[0], d.x[1], d.x[2]
+            );
+            running.push((d, child));
+        }
+        if running.is_empty() {
+            break;
+        }
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(st) = running[k].1.try_wait().map_err(|e| CouplerError::Spawn {
+                participant: format!("study design {}", running[k].0.id),
+                program: exe.display().to_string(),
+                detail: e.to_string(),
+            })? {
+                let (d, _) = running.remove(k);
+                info.evaluated += 1;
+                let r = DesignResult::read(&study.design_dir(out, &d));
+                let status = r.as_ref().map_or_else(
+                    || format!("failed: its process exited with {st} before writing result.json"),
+                    |r| r.status.clone(),
+                );
+                if r.is_none() {
+                    DesignResult {
+                        status: status.clone(),
+                        ..DesignResult::new(&d)
+                    }
+                    .write(&study.design_dir(out, &d))?;
+                }
+                eprintln!("valsalva study: design {}: {status}", d.id);
+                results::write_table(study, out)?;
+            } else {
+                k += 1;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    for d in &study.designs {
+        if let Some(r) = DesignResult::read(&study.design_dir(out, d))
+            && r.status.starts_with("failed")
+        {
+            info.failed.push((d.id, r.status));
+        }
+    }
+    results::write_table(study, out)?;
+    Ok(info)
+}
+
+/// Starts `exe study FILE --out OUT --design N` for design `d`, killed if this process dies.
+fn spawn_design(
+    study: &Study,
+    out: &Path,
+    d: &DesignPoint,
+    exe: &Path,
+) -> Result<std::process::Child, CouplerError> {
+    use std::os::unix::process::CommandExt;
+    let dir = study.design_dir(out, d);
+    std::fs::create_dir_all(&dir).map_err(|e| CouplerError::Output {
+        path: dir.display().to_string(),
+        detail: e.to_string(),
+    })?;
+    let log = std::fs::File::create(dir.join("study.log")).map_err(|e| CouplerError::Output {
+        path: dir.join("study.log").display().to_string(),
+        detail: e.to_string(),
+    })?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("study")
+        .arg(&study.file)
+        .arg("--out")
+        .arg(out)
+        .arg("--design")
+        .arg(d.id.to_string())
+        .stdin(std::process::Stdio::null())
+        .stdout(log.try_clone().map_err(|e| CouplerError::Output {
+            path: "study.log".into(),
+            detail: e.to_string(),
+        })?)
+        .stderr(log);
+    // SAFETY: async-signal-safe calls only, between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    cmd.spawn().map_err(|e| CouplerError::Spawn {
+        participant: format!("study design {}", d.id),
+        program: exe.display().to_string(),
+        detail: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests;

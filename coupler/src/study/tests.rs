@@ -1,0 +1,146 @@
+use super::*;
+
+fn cases() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("study-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The shipped study: 36 designs, the closing and opening runs of the M0 cases with the
+/// study's coarser lumen merged into their `[design]` (the rest of it kept).
+#[test]
+fn the_shipped_paper_study_is_36_designs_on_the_coarse_pair() {
+    let s = Study::load(&cases().join("study/paper-36.toml")).unwrap();
+    assert_eq!(s.designs.len(), 36);
+    assert_eq!(s.info.mode, Mode::QuasiSteady);
+    assert_eq!(s.average, 10);
+    let names: Vec<&str> = s.runs.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["closing", "opening"]);
+    for (_, c) in &s.runs {
+        let d = c.design.as_ref().unwrap();
+        assert_eq!((d.volume.radial, d.volume.axial), (3, 26));
+        assert_eq!((d.volume.around, d.leaflet_elements), (6, [6, 8]));
+        assert_eq!(c.time.n_steps(), 30);
+    }
+}
+
+/// Bad study files are refused naming the file and the entry.
+#[test]
+fn bad_studies_are_refused_naming_the_entry() {
+    let dir = scratch("bad");
+    let closing = cases().join("immersed/closing-valve-m0.toml");
+    let opening = cases().join("immersed/opening-valve-m0.toml");
+    let head = format!(
+        "[study]\nname = \"t\"\nmode = \"quasi-steady\"\n[quasi_steady]\nclosing = \"{}\"\n\
+         opening = \"{}\"\n",
+        closing.display(),
+        opening.display()
+    );
+    let refuse = |text: &str, field: &str, what: &str| {
+        let f = dir.join("s.toml");
+        std::fs::write(&f, text).unwrap();
+        let e = Study::load(&f).unwrap_err().to_string();
+        assert!(e.contains(field) && e.contains(what), "{e}");
+        assert!(e.contains("s.toml"), "{e}");
+    };
+    refuse(
+        &format!("{head}[space]\nx1 = [0.05]\nx2 = [0.1]\n"),
+        "space.x3",
+        "missing",
+    );
+    refuse(
+        &format!("{head}average = 40\n[space]\npoints = [[0.05, 0.1, 0.8]]\n"),
+        "quasi_steady.average",
+        "the closing run has 30",
+    );
+    refuse(
+        "[study]\nname = \"t\"\nmode = \"cycle\"\n[space]\npoints = [[0.05, 0.1, 0.8]]\n",
+        "cycle",
+        "needs [cycle]",
+    );
+    refuse(
+        &format!("{head}[space]\npoints = [[0.05, 0.1, 0.8]]\n")
+            .replace("closing-valve-m0.toml", "no-such-case.toml"),
+        "quasi_steady.closing",
+        "no such file",
+    );
+    refuse(
+        &format!(
+            "{head}[design]\nvolume = {{ radial = \"three\" }}\n[space]\npoints = [[0.05, 0.1, 0.8]]\n"
+        ),
+        "design",
+        "",
+    );
+    refuse(
+        &format!("{head}[spaces]\npoints = [[0.05, 0.1, 0.8]]\n"),
+        "line",
+        "unknown field",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The table of results written by hand: the CSV and JSON rows in the designs' order, the
+/// Pareto ranks of (EOA, CA) (a failed and an inadmissible design have none), and both plots.
+#[test]
+fn the_table_ranks_the_designs_and_draws_the_front() {
+    let s = Study::load(&cases().join("study/paper-36.toml")).unwrap();
+    let out = scratch("table");
+    let figures = [
+        (0, "ok", Some(3.9), Some(4.5)),
+        (1, "ok", Some(4.0), Some(3.5)),
+        (2, "ok", Some(3.8), Some(3.4)),
+        (3, "failed: fluid run: diverged", None, None),
+        (4, "inadmissible: design.x3: …", None, None),
+        (5, "ok", Some(4.1), Some(2.0)),
+    ];
+    for (id, status, eoa, ca) in figures {
+        let d = &s.designs[id];
+        let dir = s.design_dir(&out, d);
+        std::fs::create_dir_all(&dir).unwrap();
+        DesignResult {
+            status: status.into(),
+            eoa,
+            ca,
+            ..DesignResult::new(d)
+        }
+        .write(&dir)
+        .unwrap();
+    }
+    results::write_table(&s, &out).unwrap();
+    let rows = results::rows(&s, &out);
+    let ranks: Vec<Option<usize>> = rows.iter().map(|r| r.pareto_rank).collect();
+    assert_eq!(ranks, [Some(0), Some(0), Some(1), None, None, Some(0)]);
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 7);
+    assert!(lines[0].starts_with("design,x1,x2,x3,status,eoa,ca,"));
+    assert!(
+        lines[1].starts_with("0,0.05,0.1,0.5,ok,3.9,4.5,,0,"),
+        "{}",
+        lines[1]
+    );
+    assert!(
+        lines[3].starts_with("2,0.05,0.1,1.1,ok,3.8,3.4,,1,"),
+        "{}",
+        lines[3]
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    assert_eq!(json["designs"], 36);
+    assert_eq!(json["rows"][5]["pareto_rank"], 0);
+    assert_eq!(json["rows"][4]["status"], "inadmissible: design.x3: …");
+    for png in ["eoa-ca.png", "parameters.png"] {
+        let b = std::fs::read(out.join(png)).unwrap();
+        assert_eq!(&b[1..4], b"PNG", "{png}");
+    }
+    // Done designs are skipped; a failed one is done unless retried.
+    let r = |id: usize| DesignResult::read(&s.design_dir(&out, &s.designs[id])).unwrap();
+    assert!(r(0).done(false) && r(4).done(true));
+    assert!(r(3).done(false) && !r(3).done(true));
+    std::fs::remove_dir_all(&out).unwrap();
+}
