@@ -2,7 +2,34 @@
 //! under the coupler, one design process each), the table read off the runs' own series, an
 //! inadmissible design listed and not run, and a study run again skipping what is done.
 
-use valsalva_tests::{repo, scratch, summary, valsalva};
+use std::time::Duration;
+
+use valsalva_tests::{children_of, exists, repo, scratch, summary, valsalva, wait_until};
+
+/// The table without its wall-time column (the one entry that differs between two studies).
+fn table_without_wall_time(path: &std::path::Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut rows: Vec<Vec<String>> = text.lines().map(csv_fields).collect();
+    let wall = rows[0].iter().position(|h| h == "wall_time").unwrap();
+    for r in &mut rows {
+        r.remove(wall);
+    }
+    rows
+}
+
+/// The fields of one CSV line (double-quoted fields may hold commas).
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
 
 fn mean_last(v: &serde_json::Value, n: usize) -> f64 {
     let a: Vec<f64> = v
@@ -36,7 +63,7 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
     )
     .unwrap();
     let out = dir.join("out");
-    let run = || {
+    let run_in = |out: &std::path::Path| {
         let o = valsalva()
             .args([
                 "study",
@@ -50,7 +77,7 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
         assert!(o.status.success(), "{err}");
         err
     };
-    let first = run();
+    let first = run_in(&out);
     assert!(
         first.contains("3 designs evaluated, 0 done before"),
         "{first}"
@@ -101,11 +128,51 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
     }
     // Run again: nothing to do, the same table.
     let csv = std::fs::read(out.join("study.csv")).unwrap();
-    let again = run();
+    let again = run_in(&out);
     assert!(
         again.contains("0 designs evaluated, 3 done before"),
         "{again}"
     );
     assert_eq!(std::fs::read(out.join("study.csv")).unwrap(), csv);
+
+    // The same study killed outright (SIGKILL) while its second design runs: that design's
+    // process and its solvers die with it; started again, the study runs only the designs
+    // not done, and its table is the uninterrupted study's (but for the wall times).
+    let out2 = dir.join("out2");
+    let mut study = valsalva()
+        .args([
+            "study",
+            file.to_str().unwrap(),
+            "--out",
+            out2.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let second = out2.join("designs/design-001/closing/summary.json");
+    assert!(wait_until(Duration::from_secs(900), || second.is_file()));
+    let design = children_of(study.id());
+    assert_eq!(design.len(), 1, "one design process at a time");
+    let solvers = children_of(design[0]);
+    assert!(!solvers.is_empty(), "the design's solvers");
+    study.kill().unwrap();
+    study.wait().unwrap();
+    assert!(
+        wait_until(Duration::from_secs(30), || design
+            .iter()
+            .chain(&solvers)
+            .all(|&p| !exists(p))),
+        "orphans left: design {design:?}, solvers {solvers:?}"
+    );
+    assert!(!out2.join("designs/design-001/result.json").exists());
+    let resumed = run_in(&out2);
+    assert!(
+        resumed.contains("2 designs evaluated, 1 done before"),
+        "{resumed}"
+    );
+    assert_eq!(
+        table_without_wall_time(&out2.join("study.csv")),
+        table_without_wall_time(&out.join("study.csv"))
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
