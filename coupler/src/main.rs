@@ -155,6 +155,16 @@ enum Cmd {
         /// (and each Slurm array task) runs.
         #[arg(long)]
         design: Option<usize>,
+        /// Where the designs run: `local` (this machine, `--jobs` at once) or `slurm` (one
+        /// job array, a task per design; the study's `[slurm]` table sets its resources).
+        #[arg(long, default_value = "local")]
+        executor: String,
+        /// With `--executor slurm`: wait for the array to end, then write the table.
+        #[arg(long)]
+        wait: bool,
+        /// Write the table and plots from the results there, and run nothing.
+        #[arg(long)]
+        collect: bool,
         /// Directory of the participant programs (default: next to this one).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -394,8 +404,23 @@ fn main() -> ExitCode {
             jobs,
             retry_failed,
             design,
+            executor,
+            wait,
+            collect,
             bin_dir,
-        } => study_cmd(&study, &out, jobs, retry_failed, design, bin_dir),
+        } => study_cmd(
+            &study,
+            &out,
+            StudyFlags {
+                jobs,
+                retry_failed,
+                design,
+                executor,
+                wait,
+                collect,
+            },
+            bin_dir,
+        ),
         Cmd::ComparePlane {
             run,
             measured,
@@ -577,16 +602,32 @@ impl Drop for RemoveOnDrop {
     }
 }
 
+/// `valsalva study`'s options.
+struct StudyFlags {
+    jobs: Option<usize>,
+    retry_failed: bool,
+    design: Option<usize>,
+    executor: String,
+    wait: bool,
+    collect: bool,
+}
+
 /// `valsalva study`.
 fn study_cmd(
     file: &std::path::Path,
     out: &std::path::Path,
-    jobs: Option<usize>,
-    retry_failed: bool,
-    design: Option<usize>,
+    flags: StudyFlags,
     bin_dir: Option<PathBuf>,
 ) -> ExitCode {
     use coupler::study;
+    let StudyFlags {
+        jobs,
+        retry_failed,
+        design,
+        executor,
+        wait,
+        collect,
+    } = flags;
     run::install_signal_handlers();
     let s = match study::Study::load(file) {
         Ok(s) => s,
@@ -628,7 +669,6 @@ fn study_cmd(
             }
         };
     }
-    let jobs = jobs.or(s.info.jobs).unwrap_or_else(study::default_jobs);
     let exe = match std::env::current_exe() {
         Ok(e) => e,
         Err(e) => {
@@ -636,6 +676,74 @@ fn study_cmd(
             return ExitCode::FAILURE;
         }
     };
+    // The table of what is there, and the designs that failed.
+    let table = |s: &study::Study| -> ExitCode {
+        if let Err(e) = study::results::write_table(s, out) {
+            eprintln!("valsalva: error: {e}");
+            return ExitCode::FAILURE;
+        }
+        let todo = s.todo(out, false).len();
+        let failed = s.failed(out);
+        eprintln!(
+            "valsalva study: {} of {} designs done, {todo} not; the table in {}",
+            s.designs.len() - todo,
+            s.designs.len(),
+            out.join("study.csv").display()
+        );
+        for (id, status) in &failed {
+            eprintln!("valsalva study: design {id} {status}");
+        }
+        if todo == 0 && failed.is_empty() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        }
+    };
+    if collect {
+        return table(&s);
+    }
+    match executor.as_str() {
+        "local" => {}
+        "slurm" => {
+            let todo = s.todo(out, retry_failed);
+            eprintln!(
+                "valsalva study: {} designs, {} to run on Slurm",
+                s.designs.len(),
+                todo.len()
+            );
+            if retry_failed {
+                // A failed design is run again: its old result must not count as done.
+                for d in &todo {
+                    let _ = std::fs::remove_file(s.design_dir(out, d).join(study::results::FILE));
+                }
+            }
+            return match study::slurm::submit(&s, out, &todo, &exe, wait) {
+                Ok(None) => table(&s),
+                Ok(Some(job)) if wait => {
+                    eprintln!("valsalva study: Slurm job {job} ended");
+                    table(&s)
+                }
+                Ok(Some(job)) => {
+                    eprintln!(
+                        "valsalva study: submitted Slurm job {job} ({} tasks); `valsalva study {} --out {} --collect` writes the table",
+                        todo.len(),
+                        file.display(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("valsalva: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+        other => {
+            eprintln!("valsalva: error: --executor `{other}`: `local` or `slurm`");
+            return ExitCode::from(2);
+        }
+    }
+    let jobs = jobs.or(s.info.jobs).unwrap_or_else(study::default_jobs);
     eprintln!(
         "valsalva study: {} designs, {jobs} at once; results in {}",
         s.designs.len(),

@@ -57,6 +57,7 @@
 
 pub mod pareto;
 pub mod results;
+pub mod slurm;
 pub mod space;
 
 use std::path::{Path, PathBuf};
@@ -131,6 +132,8 @@ struct StudyFile {
     cycle: Option<CycleMode>,
     design: Option<toml::Table>,
     space: SpaceSpec,
+    #[serde(default)]
+    slurm: slurm::SlurmSpec,
 }
 
 /// A loaded study: its file, the base cases and the designs.
@@ -147,6 +150,8 @@ pub struct Study {
     pub average: usize,
     /// The designs.
     pub designs: Vec<DesignPoint>,
+    /// `[slurm]`: what each design asks of a cluster.
+    pub slurm: slurm::SlurmSpec,
 }
 
 /// An error of a study file: the file, the entry and what is wrong.
@@ -286,6 +291,7 @@ impl Study {
             runs,
             average,
             designs,
+            slurm: f.slurm,
         })
     }
 
@@ -293,6 +299,28 @@ impl Study {
     /// on everything but what the runs differ in, which the geometry does not read).
     pub fn base_design(&self) -> geometry::design::DesignCase {
         self.runs[0].1.design.clone().unwrap_or_default()
+    }
+
+    /// The designs not done in `out` ([`DesignResult::done`]).
+    pub fn todo(&self, out: &Path, retry_failed: bool) -> Vec<DesignPoint> {
+        self.designs
+            .iter()
+            .filter(|d| {
+                !DesignResult::read(&self.design_dir(out, d)).is_some_and(|r| r.done(retry_failed))
+            })
+            .cloned()
+            .collect()
+    }
+
+    /// The designs that failed in `out`, with their status.
+    pub fn failed(&self, out: &Path) -> Vec<(usize, String)> {
+        self.designs
+            .iter()
+            .filter_map(|d| {
+                let r = DesignResult::read(&self.design_dir(out, d))?;
+                r.status.starts_with("failed").then_some((d.id, r.status))
+            })
+            .collect()
     }
 
     /// Design `id`'s directory in `out`.
@@ -438,13 +466,8 @@ pub fn run(
     exe: &Path,
 ) -> Result<StudyInfoOut, CouplerError> {
     let mut info = StudyInfoOut::default();
-    let mut todo = Vec::new();
-    for d in &study.designs {
-        match DesignResult::read(&study.design_dir(out, d)) {
-            Some(r) if r.done(retry_failed) => info.skipped += 1,
-            _ => todo.push(d.clone()),
-        }
-    }
+    let todo = study.todo(out, retry_failed);
+    info.skipped = study.designs.len() - todo.len();
     results::write_table(study, out)?;
     let mut running: Vec<(DesignPoint, std::process::Child)> = Vec::new();
     let mut next = 0;
@@ -502,13 +525,7 @@ pub fn run(
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
-    for d in &study.designs {
-        if let Some(r) = DesignResult::read(&study.design_dir(out, d))
-            && r.status.starts_with("failed")
-        {
-            info.failed.push((d.id, r.status));
-        }
-    }
+    info.failed = study.failed(out);
     results::write_table(study, out)?;
     Ok(info)
 }

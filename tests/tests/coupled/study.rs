@@ -42,11 +42,9 @@ fn mean_last(v: &serde_json::Value, n: usize) -> f64 {
     tail.iter().sum::<f64>() / n as f64
 }
 
-/// The quasi-steady pair of the M0 cases on the demo's coarse lumen (1,408 elements), two
-/// steps each, for two designs and one that leaves the lumen (x1 = 4 cm).
-#[test]
-fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_done() {
-    let dir = scratch("study");
+/// A study file in `dir` of the quasi-steady pair of the M0 cases on the demo's coarse lumen
+/// (1,408 elements), two steps each, averaged over both, for the designs `points`.
+fn quick_study(dir: &std::path::Path, points: &str) -> std::path::PathBuf {
     let cases = repo().join("cases/immersed");
     let file = dir.join("quick.toml");
     std::fs::write(
@@ -56,12 +54,50 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
              [quasi_steady]\nclosing = \"{}\"\nopening = \"{}\"\naverage = 2\nsteps = 2\n\
              [design.volume]\naround = 4\nradial = 3\naxial = 22\nmorph_around = 4\n\
              morph_axial = 22\n\
-             [space]\npoints = [[0.05, 0.1, 0.8], [0.25, 0.3, 1.1], [4.0, 0.1, 0.8]]\n",
+             [space]\npoints = {points}\n",
             cases.join("closing-valve-m0.toml").display(),
             cases.join("opening-valve-m0.toml").display()
         ),
     )
     .unwrap();
+    file
+}
+
+/// Row `k` of a study's table holds design k's runs' own figures (the means of their last two
+/// steps), and each of its runs built that design.
+fn assert_row_is_its_runs(out: &std::path::Path, row: &serde_json::Value, k: usize) {
+    assert_eq!(row["status"], "ok", "{row}");
+    let d = out.join(format!("designs/design-{k:03}"));
+    let closing = summary(&d.join("closing"));
+    let opening = summary(&d.join("opening"));
+    let ca = mean_last(&closing["series"]["valve.ca"], 2);
+    let eoa = mean_last(&opening["series"]["fluid.gorlin_eoa"], 2);
+    assert_eq!(row["ca"].as_f64().unwrap(), ca);
+    assert_eq!(row["eoa"].as_f64().unwrap(), eoa);
+    assert!(eoa.is_finite() && eoa > 0.0, "EOA {eoa}");
+    for run in ["closing", "opening"] {
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join(run).join("design/metrics.json")).unwrap(),
+        )
+        .unwrap();
+        let x = &m["design"];
+        assert_eq!(
+            [x["x1"].as_f64(), x["x2"].as_f64(), x["x3"].as_f64()],
+            [row["x1"].as_f64(), row["x2"].as_f64(), row["x3"].as_f64()],
+            "{run} of design {k}"
+        );
+    }
+}
+
+/// The quasi-steady pair of the M0 cases on the demo's coarse lumen (1,408 elements), two
+/// steps each, for two designs and one that leaves the lumen (x1 = 4 cm).
+#[test]
+fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_done() {
+    let dir = scratch("study");
+    let file = quick_study(
+        &dir,
+        "[[0.05, 0.1, 0.8], [0.25, 0.3, 1.1], [4.0, 0.1, 0.8]]",
+    );
     let out = dir.join("out");
     let run_in = |out: &std::path::Path| {
         let o = valsalva()
@@ -87,29 +123,7 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
     let rows = json["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 3);
     for (k, row) in rows.iter().take(2).enumerate() {
-        assert_eq!(row["status"], "ok", "{row}");
-        let d = out.join(format!("designs/design-{k:03}"));
-        // The table holds the runs' own figures: the means of their last two steps.
-        let closing = summary(&d.join("closing"));
-        let opening = summary(&d.join("opening"));
-        let ca = mean_last(&closing["series"]["valve.ca"], 2);
-        let eoa = mean_last(&opening["series"]["fluid.gorlin_eoa"], 2);
-        assert_eq!(row["ca"].as_f64().unwrap(), ca);
-        assert_eq!(row["eoa"].as_f64().unwrap(), eoa);
-        assert!(eoa.is_finite() && eoa > 0.0, "EOA {eoa}");
-        // Each run built this design.
-        for run in ["closing", "opening"] {
-            let m: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(d.join(run).join("design/metrics.json")).unwrap(),
-            )
-            .unwrap();
-            let x = &m["design"];
-            assert_eq!(
-                [x["x1"].as_f64(), x["x2"].as_f64(), x["x3"].as_f64()],
-                [row["x1"].as_f64(), row["x2"].as_f64(), row["x3"].as_f64()],
-                "{run} of design {k}"
-            );
-        }
+        assert_row_is_its_runs(&out, row, k);
     }
     // The leaflet metrics of each design (the geometry's trends: a shorter free edge for the
     // larger x1, a deeper belly for the larger x3; reached 2.815 against 2.854 cm, 0.214
@@ -173,6 +187,73 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
     assert_eq!(
         table_without_wall_time(&out2.join("study.csv")),
         table_without_wall_time(&out.join("study.csv"))
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The Slurm executor on a real single-node Slurm (`scripts/slurm-localhost.sh`, run by the
+/// test; root): three designs as one job array, `--wait`, the table gathered from the tasks'
+/// results as the local executor's is. Ignored: it installs and starts Slurm.
+#[test]
+#[ignore = "sets up a single-node Slurm (root, apt): scripts/slurm-localhost.sh"]
+fn a_three_design_study_runs_to_completion_on_a_single_node_slurm() {
+    let setup = std::process::Command::new(repo().join("scripts/slurm-localhost.sh"))
+        .output()
+        .unwrap();
+    assert!(
+        setup.status.success(),
+        "{}",
+        String::from_utf8_lossy(&setup.stderr)
+    );
+    let dir = scratch("study-slurm");
+    let file = quick_study(
+        &dir,
+        "[[0.05, 0.1, 0.8], [0.25, 0.3, 1.1], [0.45, 0.5, 1.4]]",
+    );
+    let out = dir.join("out");
+    let o = valsalva()
+        .args([
+            "study",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--executor", "slurm", "--wait"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("3 designs, 3 to run on Slurm"), "{err}");
+    assert!(err.contains("3 of 3 designs done, 0 not"), "{err}");
+    let script = std::fs::read_to_string(out.join("slurm/study.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-2\n"), "{script}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for (k, row) in rows.iter().enumerate() {
+        assert_row_is_its_runs(&out, row, k);
+        let log = std::fs::read_to_string(out.join(format!("slurm/design-{k:03}.out"))).unwrap();
+        assert!(
+            log.contains(&format!("valsalva study: design {k}")),
+            "{log}"
+        );
+    }
+    // Submitted again: nothing to run.
+    let o = valsalva()
+        .args([
+            "study",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--executor", "slurm", "--wait"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("0 to run on Slurm"),
+        "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
