@@ -145,26 +145,8 @@ enum Cmd {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
-        /// Designs at once (default: the study's `jobs`, else one per two cores and 4 GiB).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Run the designs that failed before again.
-        #[arg(long)]
-        retry_failed: bool,
-        /// Evaluate this one design (its index) and stop: what each process of the study
-        /// (and each Slurm array task) runs.
-        #[arg(long)]
-        design: Option<usize>,
-        /// Where the designs run: `local` (this machine, `--jobs` at once) or `slurm` (one
-        /// job array, a task per design; the study's `[slurm]` table sets its resources).
-        #[arg(long, default_value = "local")]
-        executor: String,
-        /// With `--executor slurm`: wait for the array to end, then write the table.
-        #[arg(long)]
-        wait: bool,
-        /// Write the table and plots from the results there, and run nothing.
-        #[arg(long)]
-        collect: bool,
+        #[command(flatten)]
+        flags: StudyFlags,
         /// Directory of the participant programs (default: next to this one).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -401,26 +383,9 @@ fn main() -> ExitCode {
         Cmd::Study {
             study,
             out,
-            jobs,
-            retry_failed,
-            design,
-            executor,
-            wait,
-            collect,
+            flags,
             bin_dir,
-        } => study_cmd(
-            &study,
-            &out,
-            StudyFlags {
-                jobs,
-                retry_failed,
-                design,
-                executor,
-                wait,
-                collect,
-            },
-            bin_dir,
-        ),
+        } => study_cmd(&study, &out, flags, bin_dir),
         Cmd::ComparePlane {
             run,
             measured,
@@ -603,12 +568,27 @@ impl Drop for RemoveOnDrop {
 }
 
 /// `valsalva study`'s options.
+#[derive(clap::Args)]
 struct StudyFlags {
+    /// Designs at once (default: the study's `jobs`, else one per two cores and 4 GiB).
+    #[arg(long)]
     jobs: Option<usize>,
+    /// Run the designs that failed before again.
+    #[arg(long)]
     retry_failed: bool,
+    /// Evaluate this one design (its index) and stop: what each process of the study
+    /// (and each Slurm array task) runs.
+    #[arg(long)]
     design: Option<usize>,
+    /// Where the designs run: `local` (this machine, `--jobs` at once) or `slurm` (one
+    /// job array, a task per design; the study's `[slurm]` table sets its resources).
+    #[arg(long, default_value = "local")]
     executor: String,
+    /// With `--executor slurm`: wait for the array to end, then write the table.
+    #[arg(long)]
     wait: bool,
+    /// Write the table and plots from the results there, and run nothing.
+    #[arg(long)]
     collect: bool,
 }
 
@@ -717,7 +697,7 @@ fn study_cmd(
                     let _ = std::fs::remove_file(s.design_dir(out, d).join(study::results::FILE));
                 }
             }
-            return match study::slurm::submit(&s, out, &todo, &exe, wait) {
+            return match study::slurm::submit(&s, out, &todo, &exe, bin_dir.as_deref(), wait) {
                 Ok(None) => table(&s),
                 Ok(Some(job)) if wait => {
                     eprintln!("valsalva study: Slurm job {job} ended");
@@ -749,7 +729,7 @@ fn study_cmd(
         s.designs.len(),
         out.display()
     );
-    match study::run(&s, out, jobs, retry_failed, &exe) {
+    match study::run(&s, out, jobs, retry_failed, &exe, bin_dir.as_deref()) {
         Ok(info) => {
             eprintln!(
                 "valsalva study: {} designs evaluated, {} done before; the table in {}",

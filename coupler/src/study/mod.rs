@@ -453,7 +453,8 @@ pub struct StudyInfoOut {
 
 /// Runs the designs of `study` that are not done (a `result.json` with status `ok` or
 /// `inadmissible`, or any status unless `retry_failed`), `jobs` at once, each as a process
-/// `exe study FILE --out OUT --design N`; then writes the table and plots.
+/// `exe study FILE --out OUT --design N` (with `--bin-dir`, if given); then writes the table
+/// and plots.
 ///
 /// # Errors
 /// [`CouplerError::Interrupted`] if a signal stopped the study (its designs are stopped);
@@ -464,6 +465,7 @@ pub fn run(
     jobs: usize,
     retry_failed: bool,
     exe: &Path,
+    bin_dir: Option<&Path>,
 ) -> Result<StudyInfoOut, CouplerError> {
     let mut info = StudyInfoOut::default();
     let todo = study.todo(out, retry_failed);
@@ -486,7 +488,7 @@ pub fn run(
         while running.len() < jobs.max(1) && next < todo.len() {
             let d = todo[next].clone();
             next += 1;
-            let child = spawn_design(study, out, &d, exe)?;
+            let child = spawn_design(study, out, &d, exe, bin_dir)?;
             eprintln!(
                 "valsalva study: design {} (x1, x2, x3) = ({}, {}, {}) started",
                 d.id, d.x[0], d.x[1], d.x[2]
@@ -530,12 +532,14 @@ pub fn run(
     Ok(info)
 }
 
-/// Starts `exe study FILE --out OUT --design N` for design `d`, killed if this process dies.
+/// Starts `exe study FILE --out OUT --design N [--bin-dir DIR]` for design `d`, killed if
+/// this process dies.
 fn spawn_design(
     study: &Study,
     out: &Path,
     d: &DesignPoint,
     exe: &Path,
+    bin_dir: Option<&Path>,
 ) -> Result<std::process::Child, CouplerError> {
     use std::os::unix::process::CommandExt;
     let dir = study.design_dir(out, d);
@@ -554,6 +558,11 @@ fn spawn_design(
         .arg(out)
         .arg("--design")
         .arg(d.id.to_string())
+        .args(
+            bin_dir
+                .iter()
+                .flat_map(|b| [std::ffi::OsStr::new("--bin-dir"), b.as_os_str()]),
+        )
         .stdin(std::process::Stdio::null())
         .stdout(log.try_clone().map_err(|e| CouplerError::Output {
             path: "study.log".into(),

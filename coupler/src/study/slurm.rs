@@ -89,7 +89,13 @@ fn quote(s: &str) -> String {
 
 /// The batch script of the array of `designs` (absolute paths throughout: a task may start
 /// in another directory).
-pub fn script(study: &Study, out: &Path, designs: &[DesignPoint], exe: &Path) -> String {
+pub fn script(
+    study: &Study,
+    out: &Path,
+    designs: &[DesignPoint],
+    exe: &Path,
+    bin_dir: Option<&Path>,
+) -> String {
     let spec = &study.slurm;
     let ids: Vec<usize> = designs.iter().map(|d| d.id).collect();
     let logs = out.join("slurm");
@@ -109,8 +115,11 @@ pub fn script(study: &Study, out: &Path, designs: &[DesignPoint], exe: &Path) ->
     }
     s += "# One design per task: the same process as the local executor's.\n";
     s += "export RAYON_NUM_THREADS=${SLURM_CPUS_PER_TASK:-1}\n";
+    let bins = bin_dir.map_or(String::new(), |b| {
+        format!(" --bin-dir {}", quote(&absolute(b).display().to_string()))
+    });
     s += &format!(
-        "exec {} study {} --out {} --design \"$SLURM_ARRAY_TASK_ID\"\n",
+        "exec {} study {} --out {} --design \"$SLURM_ARRAY_TASK_ID\"{bins}\n",
         quote(&exe.display().to_string()),
         quote(&study.file.display().to_string()),
         quote(&out.display().to_string())
@@ -133,6 +142,7 @@ pub fn submit(
     out: &Path,
     todo: &[DesignPoint],
     exe: &Path,
+    bin_dir: Option<&Path>,
     wait: bool,
 ) -> Result<Option<String>, CouplerError> {
     if todo.is_empty() {
@@ -152,7 +162,8 @@ pub fn submit(
         std::fs::create_dir_all(&dd).map_err(|e| io(&dd, e))?;
     }
     let path = dir.join("study.sbatch");
-    std::fs::write(&path, script(&study, &out, todo, &absolute(exe))).map_err(|e| io(&path, e))?;
+    std::fs::write(&path, script(&study, &out, todo, &absolute(exe), bin_dir))
+        .map_err(|e| io(&path, e))?;
     let mut cmd = Command::new("sbatch");
     cmd.arg("--parsable");
     if wait {
@@ -214,6 +225,7 @@ mod tests {
             Path::new("/scratch/it's"),
             &todo,
             Path::new("/opt/valsalva"),
+            Some(Path::new("/opt/bin")),
         );
         assert!(t.contains("#SBATCH --array=0-4,6-35%8\n"), "{t}");
         assert!(
@@ -226,7 +238,9 @@ mod tests {
         );
         assert!(t.contains("#SBATCH --account=valves\n"), "{t}");
         assert!(
-            t.contains("--out '/scratch/it'\\''s' --design \"$SLURM_ARRAY_TASK_ID\""),
+            t.contains(
+                "--out '/scratch/it'\\''s' --design \"$SLURM_ARRAY_TASK_ID\" --bin-dir '/opt/bin'\n"
+            ),
             "{t}"
         );
         assert!(t.starts_with("#!/bin/bash\n") && t.contains("exec '/opt/valsalva' study '"));

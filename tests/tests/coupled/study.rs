@@ -211,16 +211,19 @@ fn a_three_design_study_runs_to_completion_on_a_single_node_slurm() {
         "[[0.05, 0.1, 0.8], [0.25, 0.3, 1.1], [0.45, 0.5, 1.4]]",
     );
     let out = dir.join("out");
-    let o = valsalva()
-        .args([
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--executor", "slurm", "--wait"])
-        .output()
-        .unwrap();
+    let on_slurm = || {
+        valsalva()
+            .args([
+                "study",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .args(["--executor", "slurm", "--wait"])
+            .output()
+            .unwrap()
+    };
+    let o = on_slurm();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("3 designs, 3 to run on Slurm"), "{err}");
@@ -240,16 +243,7 @@ fn a_three_design_study_runs_to_completion_on_a_single_node_slurm() {
         );
     }
     // Submitted again: nothing to run.
-    let o = valsalva()
-        .args([
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--executor", "slurm", "--wait"])
-        .output()
-        .unwrap();
+    let o = on_slurm();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.success() && err.contains("0 to run on Slurm"),
