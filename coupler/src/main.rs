@@ -645,7 +645,11 @@ fn study_cmd(
             }
             Err(e) => {
                 eprintln!("valsalva: error: {e}");
-                ExitCode::FAILURE
+                if matches!(e, coupler::CouplerError::Interrupted(_)) {
+                    ExitCode::from(130)
+                } else {
+                    ExitCode::FAILURE
+                }
             }
         };
     }

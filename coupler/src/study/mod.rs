@@ -355,7 +355,8 @@ fn mean_last(v: &[f64], n: usize) -> f64 {
 /// Returns the result (also when a run failed: its status says why).
 ///
 /// # Errors
-/// Only when the result cannot be written.
+/// [`CouplerError::Interrupted`] when a signal stopped it (no result is written: the design
+/// is not done); when the result cannot be written.
 pub fn evaluate(
     study: &Study,
     d: &DesignPoint,
@@ -375,7 +376,12 @@ pub fn evaluate(
             r.set_metrics(&built.metrics);
             match run_design(study, d, &dir, bin_dir, &mut r) {
                 Ok(()) => r.status = "ok".into(),
-                Err(e) => r.status = format!("failed: {e}"),
+                Err(e) => {
+                    // Stopped by a signal (the study was stopped): not done, no result; the
+                    // next start runs it again, resuming its runs from their checkpoints.
+                    crate::signals::check()?;
+                    r.status = format!("failed: {e}");
+                }
             }
         }
     }

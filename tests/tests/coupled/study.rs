@@ -149,36 +149,46 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
     );
     assert_eq!(std::fs::read(out.join("study.csv")).unwrap(), csv);
 
-    // The same study killed outright (SIGKILL) while its second design runs: that design's
-    // process and its solvers die with it; started again, the study runs only the designs
-    // not done, and its table is the uninterrupted study's (but for the wall times).
+    // The same study stopped while its second design runs, twice: by SIGTERM (it stops that
+    // design in order, exit 130) during the closing run, then, started again, by SIGKILL
+    // during the opening run. Either way that design's process and its solvers are gone and
+    // it has no result; started again, the study runs only the designs not done, and its
+    // table is the uninterrupted study's (but for the wall times).
     let out2 = dir.join("out2");
-    let mut study = valsalva()
-        .args([
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out2.to_str().unwrap(),
-        ])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let second = out2.join("designs/design-001/closing/summary.json");
-    assert!(wait_until(Duration::from_secs(900), || second.is_file()));
-    let design = children_of(study.id());
-    assert_eq!(design.len(), 1, "one design process at a time");
-    let solvers = children_of(design[0]);
-    assert!(!solvers.is_empty(), "the design's solvers");
-    study.kill().unwrap();
-    study.wait().unwrap();
-    assert!(
-        wait_until(Duration::from_secs(30), || design
-            .iter()
-            .chain(&solvers)
-            .all(|&p| !exists(p))),
-        "orphans left: design {design:?}, solvers {solvers:?}"
-    );
-    assert!(!out2.join("designs/design-001/result.json").exists());
+    let stop_during = |run: &str, signal: i32| {
+        let mut study = valsalva()
+            .args([
+                "study",
+                file.to_str().unwrap(),
+                "--out",
+                out2.to_str().unwrap(),
+            ])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let started = out2.join(format!("designs/design-001/{run}/summary.json"));
+        assert!(wait_until(Duration::from_secs(900), || started.is_file()));
+        let design = children_of(study.id());
+        assert_eq!(design.len(), 1, "one design process at a time");
+        let solvers = children_of(design[0]);
+        assert!(!solvers.is_empty(), "the design's solvers");
+        // SAFETY: kill(2) of our own child.
+        unsafe { libc::kill(study.id() as i32, signal) };
+        let status = study.wait().unwrap();
+        if signal == libc::SIGTERM {
+            assert_eq!(status.code(), Some(130), "{status}");
+        }
+        assert!(
+            wait_until(Duration::from_secs(30), || design
+                .iter()
+                .chain(&solvers)
+                .all(|&p| !exists(p))),
+            "orphans left after signal {signal}: design {design:?}, solvers {solvers:?}"
+        );
+        assert!(!out2.join("designs/design-001/result.json").exists());
+    };
+    stop_during("closing", libc::SIGTERM);
+    stop_during("opening", libc::SIGKILL);
     let resumed = run_in(&out2);
     assert!(
         resumed.contains("2 designs evaluated, 1 done before"),
