@@ -323,14 +323,35 @@ pub fn plot(
                 ],
             },
             crate::plot::Panel {
-                title: "Gorlin EOA and the valve's open area, cm²",
+                title: "Gorlin EOA (while the valve is open) and the valve's open area, cm²",
                 lines: vec![
-                    ("EOA", scaled(series.get(&spec.eoa), 1.0)),
+                    ("EOA", forward_only(spec, series)),
                     ("open area", scaled(series.get(spec.open_area_key()), 1.0)),
                 ],
             },
         ],
     )
+}
+
+/// The Gorlin EOA where the forward flow is past `open_fraction` of its peak, NaN elsewhere:
+/// Q/(50 √Δp) means nothing when the valve is shut and Δp is near zero.
+fn forward_only(spec: &CycleSpec, series: &BTreeMap<String, Vec<f64>>) -> Vec<f64> {
+    let q = series
+        .get(&spec.flow)
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    let peak = q.iter().copied().fold(0.0, f64::max);
+    scaled(series.get(&spec.eoa), 1.0)
+        .into_iter()
+        .enumerate()
+        .map(|(k, v)| {
+            if q.get(k).is_some_and(|&x| x >= spec.open_fraction * peak) {
+                v
+            } else {
+                f64::NAN
+            }
+        })
+        .collect()
 }
 
 fn scaled(x: Option<&Vec<f64>>, by: f64) -> Vec<f64> {

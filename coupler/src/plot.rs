@@ -115,18 +115,33 @@ pub fn time_series(path: &Path, dt: f64, panels: &[Panel<'_>]) -> Result<(), Cou
             }
             for (k, (name, values)) in panel.lines.iter().enumerate() {
                 let c = COLOURS[k % COLOURS.len()];
-                let pts = values
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, v)| v.is_finite())
-                    .map(|(n, v)| ((n + 1) as f64 * dt, *v));
+                // A line per run of finite values: a gap (NaN) is left open.
+                let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+                for (n, v) in values.iter().enumerate() {
+                    if v.is_finite() {
+                        runs.last_mut()
+                            .expect("one run")
+                            .push(((n + 1) as f64 * dt, *v));
+                    } else if !runs.last().expect("one run").is_empty() {
+                        runs.push(Vec::new());
+                    }
+                }
+                let mut runs = runs.into_iter();
                 let s = chart
-                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                    .draw_series(LineSeries::new(
+                        runs.next().unwrap_or_default(),
+                        c.stroke_width(2),
+                    ))
                     .map_err(|e| err(e.to_string()))?;
                 if text {
                     s.label(*name).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                     });
+                }
+                for run in runs {
+                    chart
+                        .draw_series(LineSeries::new(run, c.stroke_width(2)))
+                        .map_err(|e| err(e.to_string()))?;
                 }
             }
             if text {

@@ -158,10 +158,17 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         ),
         ("forward volume, mL", f.forward_volume, 0.0),
         ("regurgitant volume, mL", f.regurgitant_volume, 0.0),
+        (
+            "regurgitant fraction (regurgitant / forward volume)",
+            f.regurgitant_fraction.unwrap_or(nan),
+            0.0,
+        ),
         ("coupling passes per step", sum.mean_iterations, 0.0),
         (
+            // Each step's own wall time (summary.json's step records, kept across resumes).
             "wall seconds per step",
-            sum.wall_time / sum.steps.max(1) as f64,
+            sum.step_records.iter().map(|r| r.seconds).sum::<f64>()
+                / sum.step_records.len().max(1) as f64,
             0.0,
         ),
     ] {
