@@ -6,29 +6,15 @@ use std::time::Duration;
 
 use valsalva_tests::{children_of, exists, repo, scratch, summary, valsalva, wait_until};
 
-/// The table without its wall-time column (the one entry that differs between two studies).
-fn table_without_wall_time(path: &std::path::Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut rows: Vec<Vec<String>> = text.lines().map(csv_fields).collect();
-    let wall = rows[0].iter().position(|h| h == "wall_time").unwrap();
-    for r in &mut rows {
-        r.remove(wall);
+/// The rows of a study's `study.json` without their wall times (the one entry that differs
+/// between two studies).
+fn rows_without_wall_time(out: &std::path::Path) -> serde_json::Value {
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    for row in json["rows"].as_array_mut().unwrap() {
+        row.as_object_mut().unwrap().remove("wall_time");
     }
-    rows
-}
-
-/// The fields of one CSV line (double-quoted fields may hold commas).
-fn csv_fields(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
-    for c in line.chars() {
-        match c {
-            '"' => quoted = !quoted,
-            ',' if !quoted => out.push(std::mem::take(&mut cur)),
-            c => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
+    json
 }
 
 fn mean_last(v: &serde_json::Value, n: usize) -> f64 {
@@ -194,10 +180,7 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
         resumed.contains("2 designs evaluated, 1 done before"),
         "{resumed}"
     );
-    assert_eq!(
-        table_without_wall_time(&out2.join("study.csv")),
-        table_without_wall_time(&out.join("study.csv"))
-    );
+    assert_eq!(rows_without_wall_time(&out2), rows_without_wall_time(&out));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
