@@ -244,7 +244,12 @@ pub fn run(study: &Study, out: &Path) -> Result<SearchReport, CouplerError> {
     let design = study.base_design();
     let dir = study.runs[0].1.dir.clone();
     let inadmissible = std::sync::atomic::AtomicUsize::new(0);
+    let over_bound = std::sync::atomic::AtomicUsize::new(0);
     let first_reason = std::sync::Mutex::new(None::<String>);
+    // Each admissible candidate's largest |K|, by its parameters' bits: the front's designs
+    // report it without building their geometry again.
+    let curvature = std::sync::Mutex::new(std::collections::HashMap::<[u64; 3], f64>::new());
+    let key = |p: [f64; 3]| p.map(f64::to_bits);
     let evaluate = |x: &Vec<f64>| -> Evaluation {
         let p = [x[0], x[1], x[2]];
         let built = match super::space::admissible(&design, p, &dir) {
@@ -267,17 +272,26 @@ pub fn run(study: &Study, out: &Path) -> Result<SearchReport, CouplerError> {
             }
         };
         let k = results::max_gaussian_curvature(&built.metrics);
+        if let Ok(mut c) = curvature.lock() {
+            c.insert(key(p), k);
+        }
         let (eoa, ca) = (
             eoa_fit.model.eval(p).max(0.0),
             ca_fit.model.eval(p).max(0.0),
         );
         match (spec.manufacturability, spec.max_gaussian_curvature) {
             (Manufacturability::Objective, _) => Evaluation::feasible(vec![-eoa, -ca, k]),
-            (Manufacturability::Constraint, bound) => Evaluation {
-                objectives: vec![-eoa, -ca],
+            (Manufacturability::Constraint, bound) => {
                 // Relative excess over the bound.
-                violation: (k / bound.unwrap_or(f64::INFINITY) - 1.0).max(0.0),
-            },
+                let violation = (k / bound.unwrap_or(f64::INFINITY) - 1.0).max(0.0);
+                if violation > 0.0 {
+                    over_bound.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+                Evaluation {
+                    objectives: vec![-eoa, -ca],
+                    violation,
+                }
+            }
         }
     };
     let params = Nsga2Params {
@@ -293,26 +307,30 @@ pub fn run(study: &Study, out: &Path) -> Result<SearchReport, CouplerError> {
     )
     .map_err(|e| super::bad(&study.file, "search", e))?;
     if info.front.is_empty() {
-        let why = first_reason
-            .into_inner()
-            .ok()
-            .flatten()
-            .map_or(String::new(), |r| {
-                format!(": the geometry refused every candidate, the first with: {r}")
-            });
+        let refused = inadmissible.load(std::sync::atomic::Ordering::Relaxed);
+        let over = over_bound.load(std::sync::atomic::Ordering::Relaxed);
+        let mut why = Vec::new();
+        if refused > 0 {
+            let first = first_reason.lock().ok().and_then(|r| r.clone());
+            why.push(format!(
+                "the geometry refused {refused} of the {} candidates (the first with: {})",
+                info.evaluations,
+                first.unwrap_or_default()
+            ));
+        }
+        if over > 0 {
+            why.push(format!(
+                "{over} exceeded max_gaussian_curvature = {} 1/cm²",
+                spec.max_gaussian_curvature.unwrap_or(f64::INFINITY)
+            ));
+        }
         return Err(super::bad(
             &study.file,
             "search",
-            format!(
-                "no candidate of the box is admissible{}",
-                if why.is_empty() {
-                    " (within the curvature bound)".to_string()
-                } else {
-                    why
-                }
-            ),
+            format!("no candidate of the box is admissible: {}", why.join("; ")),
         ));
     }
+    let curvature = curvature.into_inner().unwrap_or_default();
     let mut front: Vec<FrontDesign> = info
         .front
         .iter()
@@ -324,10 +342,7 @@ pub fn run(study: &Study, out: &Path) -> Result<SearchReport, CouplerError> {
                 x3: p[2],
                 eoa: -i.eval.objectives[0],
                 ca: -i.eval.objectives[1],
-                max_gaussian_curvature: i.eval.objectives.get(2).copied().unwrap_or_else(|| {
-                    super::space::admissible(&design, p, &dir)
-                        .map_or(f64::NAN, |b| results::max_gaussian_curvature(&b.metrics))
-                }),
+                max_gaussian_curvature: curvature.get(&key(p)).copied().unwrap_or(f64::NAN),
             }
         })
         .collect();

@@ -228,6 +228,50 @@ fn the_search_finds_the_known_front_of_analytic_surfaces() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// A box where every candidate exceeds the curvature bound (constraint mode, K ≤ 1e-3 1/cm²:
+/// every leaflet is curved more) is an error that says so, with the count, not one naming
+/// the geometry.
+#[test]
+fn a_search_with_no_admissible_candidate_says_why() {
+    let out = scratch("search-none");
+    let file = out.join("s.toml");
+    let shipped = std::fs::read_to_string(cases().join("study/paper-36.toml")).unwrap();
+    let head = shipped.split("[search]").next().unwrap().replace(
+        "\"../immersed/",
+        &format!("\"{}/", cases().join("immersed").display()),
+    );
+    std::fs::write(
+        &file,
+        format!(
+            "{head}[search]\nmanufacturability = \"constraint\"\nmax_gaussian_curvature = 1e-3\n\
+             population = 8\ngenerations = 1\n"
+        ),
+    )
+    .unwrap();
+    let s = Study::load(&file).unwrap();
+    for d in &s.designs {
+        let dir = s.design_dir(&out, d);
+        std::fs::create_dir_all(&dir).unwrap();
+        DesignResult {
+            status: "ok".into(),
+            eoa: Some(4.0 - d.x[2]),
+            ca: Some(1.0 + d.x[2] - d.x[1]),
+            ..DesignResult::new(d)
+        }
+        .write(&dir)
+        .unwrap();
+    }
+    let e = search::run(&s, &out).unwrap_err().to_string();
+    assert!(
+        e.contains("no candidate of the box is admissible")
+            && e.contains("16 exceeded max_gaussian_curvature = 0.001")
+            && !e.contains("refused"),
+        "{e}"
+    );
+    assert!(!out.join("search/front.csv").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
 /// Too few designs for the surfaces, and bad `[search]` tables, are refused with the cause.
 #[test]
 fn a_search_without_enough_designs_or_with_a_bad_table_is_refused() {
