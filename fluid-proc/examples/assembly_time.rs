@@ -26,6 +26,7 @@ fn main() {
         c_u: 1.0,
         body_force: [0.0; 3],
         cut: None,
+        band: None,
     };
     let mut a = asm.matrix();
     let mut r = vec![0.0; n];

@@ -85,6 +85,17 @@ pub struct Stabilization {
     /// this is our form of the mass-conservation modifications of the stabilization near the
     /// immersed surface that the immersogeometric papers make (Kamensky et al. 2015).
     pub s_shell: f64,
+    /// Distance d from the immersed surface, cm, within which τ_M is scaled too, by `s_band`
+    /// (default 0: the cut elements only). The continuous pressure spreads the jump across
+    /// the surface over the support of its basis functions, beyond the cut elements, and in
+    /// their neighbours the fine scale still carries mass across; the band takes in the
+    /// elements holding the points x ± (d/2) n and x ± d n of every immersed point.
+    pub shell_band: f64,
+    /// Factor on τ_M in the band's elements that the surface does not cut (default 0.1).
+    /// Smaller factors over a band weaken the pressure stabilization there so much that the
+    /// node-block ILU(0) no longer preconditions GMRES (0.01 over 0.3 cm on the valve: the
+    /// fluid fell back to sparse LU and took minutes per Newton iteration).
+    pub s_band: f64,
 }
 
 impl Default for Stabilization {
@@ -93,6 +104,8 @@ impl Default for Stabilization {
             c_i: 36.0,
             c_t: 4.0,
             s_shell: 0.1,
+            shell_band: 0.0,
+            s_band: 0.1,
         }
     }
 }
@@ -121,6 +134,8 @@ pub struct VmsKernel<'a> {
     /// Elements (patch, knot spans) that an immersed surface cuts, where τ_M is scaled by
     /// [`Stabilization::s_shell`].
     pub cut: Option<&'a std::collections::HashSet<(usize, [usize; 3])>>,
+    /// Elements of the band around the surface (not cut), where τ_M is scaled by s_band.
+    pub band: Option<&'a std::collections::HashSet<(usize, [usize; 3])>>,
 }
 
 /// Number of trial quantities at a point: u (3), ∇u (9), p, ∇p (3), Δu + ∇(∇·u) (3).
@@ -254,7 +269,10 @@ impl VmsKernel<'_> {
     fn tau_scale(&self, ev: &ElementEval) -> f64 {
         match (self.cut, ev.element()) {
             (Some(cut), Some(el)) if cut.contains(&(el.patch, el.span)) => self.stab.s_shell,
-            _ => 1.0,
+            _ => match (self.band, ev.element()) {
+                (Some(b), Some(el)) if b.contains(&(el.patch, el.span)) => self.stab.s_band,
+                _ => 1.0,
+            },
         }
     }
 
@@ -639,6 +657,7 @@ mod tests {
                 c_u: cu,
                 body_force: [1.0, -2.0, 3.0],
                 cut: None,
+                band: None,
             }
         }
         let kernel = |up: &[f64], acc: &[f64]| -> Vec<f64> {

@@ -69,6 +69,8 @@
 //! # c_i = 36.0
 //! # c_t = 4.0
 //! # s_shell = 0.1                        # τ_M factor in elements an immersed surface cuts
+//! # shell_band = 0.0                     # a band this far either side of it, cm…
+//! # s_band = 0.1                         # …where τ_M is scaled by this
 //! ```
 //! Inputs: each pressure boundary's `input` (one value, dyn/cm², at n + αf); with `immersed`,
 //! `qp_position`, `qp_velocity`, `qp_normal` (3 per point), `qp_weight` (1 per point) and the

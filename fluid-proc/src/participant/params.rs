@@ -68,6 +68,10 @@ pub struct StabilizationSpec {
     pub c_t: Option<f64>,
     /// The factor on τ_M in the elements an immersed surface cuts.
     pub s_shell: Option<f64>,
+    /// The band around the surface where τ_M is scaled too, cm (≥ 0).
+    pub shell_band: Option<f64>,
+    /// The factor on τ_M in the band's uncut elements.
+    pub s_band: Option<f64>,
 }
 
 impl StabilizationSpec {
@@ -89,6 +93,17 @@ impl StabilizationSpec {
             c_i: get(self.c_i, "c_i", d.c_i)?,
             c_t: get(self.c_t, "c_t", d.c_t)?,
             s_shell: get(self.s_shell, "s_shell", d.s_shell)?,
+            shell_band: match self.shell_band {
+                None => d.shell_band,
+                Some(x) if x.is_finite() && x >= 0.0 => x,
+                Some(x) => {
+                    return Err(FluidError::parameter(
+                        "stabilization.shell_band",
+                        format!("must be finite and ≥ 0, got {x}"),
+                    ));
+                }
+            },
+            s_band: get(self.s_band, "s_band", d.s_band)?,
         })
     }
 }

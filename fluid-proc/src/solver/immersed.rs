@@ -132,6 +132,33 @@ impl FluidSolver {
         let cut = match (&self.held_cut, self.hold_cut) {
             (Some(held), true) => held.clone(),
             _ => {
+                let cut = cut;
+                let mut band = HashSet::new();
+                let d = self.stab.shell_band;
+                if d > 0.0 {
+                    // The band: the elements of x ± (d/2) n and x ± d n.
+                    let off: Vec<[f64; 3]> = (0..n)
+                        .filter(|&k| rows[k].is_some())
+                        .flat_map(|k| {
+                            let (x, nk) = (points.x[k], points.n[k]);
+                            [-1.0, -0.5, 0.5, 1.0]
+                                .map(|s| std::array::from_fn(|c| x[c] + s * d * nk[c]))
+                        })
+                        .collect();
+                    let mut at = vec![Location::Outside; off.len()];
+                    if let Some(locator) = &self.locator {
+                        locator.locate_all(&off, &mut at);
+                    }
+                    for l in &at {
+                        if let Location::Inside { patch, xi } = *l
+                            && let Some(el) = self.asm.element_containing(patch, xi)
+                            && !cut.contains(&(el.patch, el.span))
+                        {
+                            band.insert((el.patch, el.span));
+                        }
+                    }
+                }
+                self.band = Some(band);
                 self.held_cut = Some(cut.clone());
                 cut
             }

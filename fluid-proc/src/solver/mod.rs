@@ -137,6 +137,8 @@ pub struct FluidSolver {
     /// the window's coupling iterations when `Some` (see [`FluidSolver::hold_cut_elements`]).
     held_cut: Option<HashSet<(usize, [usize; 3])>>,
     hold_cut: bool,
+    /// Band elements (not cut) around the immersed surface.
+    band: Option<HashSet<(usize, [usize; 3])>>,
     /// Keep the ILU(0) factors across Newton iterations and steps while GMRES converges fast.
     reuse_preconditioner: bool,
     /// GMRES's failure with a fresh preconditioner falls back to sparse LU (small systems).
@@ -227,6 +229,7 @@ impl FluidSolver {
             immersed_hints: Vec::new(),
             held_cut: None,
             hold_cut: false,
+            band: None,
             reuse_preconditioner: true,
             warm: None,
             direct_fallback: true,

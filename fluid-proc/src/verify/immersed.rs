@@ -54,11 +54,24 @@ pub struct Disk {
 /// # Errors
 /// Solver failures.
 pub fn immersed_disk(m: usize, nz: usize, dp: f64) -> Result<Disk, FluidError> {
+    immersed_disk_with(m, nz, dp, Stabilization::default())
+}
+
+/// [`immersed_disk`] with the stabilization constants `stab`.
+///
+/// # Errors
+/// Solver failures.
+pub fn immersed_disk_with(
+    m: usize,
+    nz: usize,
+    dp: f64,
+    stab: Stabilization,
+) -> Result<Disk, FluidError> {
     let (radius, length) = (0.5, 5.0);
     let fluid = Fluid::BLOOD;
     // Points about four per element across.
     let (nr, nt) = (8 * m, 32 * m);
-    let mut s = FluidSolver::new(pipe(radius, length, m, nz), fluid, Stabilization::default())?;
+    let mut s = FluidSolver::new(pipe(radius, length, m, nz), fluid, stab)?;
     s.set_velocity(&["lumen"], |_| [0.0; 3])?;
     s.add_traction("inlet", dp, 0.0)?;
     s.add_traction("outlet", 0.0, 0.5)?;
@@ -67,7 +80,7 @@ pub fn immersed_disk(m: usize, nz: usize, dp: f64) -> Result<Disk, FluidError> {
     let blocked = s.flow_rate("outlet")?;
     let open = dp * std::f64::consts::PI * radius.powi(4) / (8.0 * fluid.viscosity * length);
     // The moving disk: both ends open at zero pressure.
-    let mut s = FluidSolver::new(pipe(radius, length, m, nz), fluid, Stabilization::default())?;
+    let mut s = FluidSolver::new(pipe(radius, length, m, nz), fluid, stab)?;
     s.set_velocity(&["lumen"], |_| [0.0; 3])?;
     s.add_traction("inlet", 0.0, 0.5)?;
     s.add_traction("outlet", 0.0, 0.5)?;

@@ -113,6 +113,40 @@ fn immersed_disk_blocks_the_pipe_and_drags_the_fluid() {
     assert!((d.dragged.0 / d.dragged.1 - 1.0).abs() < 1e-2, "{d:?}");
 }
 
+/// The band of `shell_band`: the steady penalty-only leak past the disk is the pressure
+/// stabilization's flux through the elements next to it (module docs of `vms`), so scaling
+/// τ_M by s_band = 0.1 in a band one element (0.5 cm) either side of the disk, not only in
+/// the elements it cuts, must cut that leak, by the factor it reaches here (see the
+/// assertion), and still drag the fluid with a moving disk. (Steady, τ_M is the viscous
+/// one here; in a time step the band's effect is larger.)
+#[test]
+fn a_band_around_the_disk_cuts_the_stabilizations_leak() {
+    use crate::vms::Stabilization;
+    let cut = immersed_disk(3, 10, 10.0).unwrap();
+    let band = immersed_disk_with(
+        3,
+        10,
+        10.0,
+        Stabilization {
+            shell_band: 0.5,
+            s_band: 0.1,
+            ..Stabilization::default()
+        },
+    )
+    .unwrap();
+    let (a, b) = (cut.blocked / cut.open, band.blocked / band.open);
+    eprintln!(
+        "leak / open flow: cut elements {a:.3e}, with the band {b:.3e}: {:.1}×",
+        a / b
+    );
+    // 1.26× here (on the valve closing, coupled, 60 ms: 125 → 42.5 mL/s, README).
+    assert!(a / b > 1.2, "{a} {b}");
+    assert!(
+        (band.dragged.0 / band.dragged.1 - 1.0).abs() < 1e-2,
+        "{band:?}"
+    );
+}
+
 #[test]
 fn schafer_turek_drag_and_pressure_drop_on_the_coarse_mesh() {
     let rows = run("schafer-turek", true).unwrap();
