@@ -145,6 +145,19 @@ fn the_table_ranks_the_designs_and_draws_the_front() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// The shipped `paper-36` study with its `[search]` table replaced by `search` (a TOML body),
+/// written to `out/s.toml`: its path.
+fn paper_36_with_search(out: &std::path::Path, search: &str) -> std::path::PathBuf {
+    let file = out.join("s.toml");
+    let shipped = std::fs::read_to_string(cases().join("study/paper-36.toml")).unwrap();
+    let head = shipped.split("[search]").next().unwrap().replace(
+        "\"../immersed/",
+        &format!("\"{}/", cases().join("immersed").display()),
+    );
+    std::fs::write(&file, format!("{head}[search]\n{search}")).unwrap();
+    file
+}
+
 /// The design search on results written by hand: EOA = 4 − 2x1 − 0.5x3 and
 /// CA = 1 − 2x1 − 2x2 + 2x3 on the paper's 36 designs (linear: both surfaces exact, no
 /// leave-one-out error). With the curvature a loose constraint, the Pareto set is known:
@@ -156,21 +169,12 @@ fn the_table_ranks_the_designs_and_draws_the_front() {
 #[test]
 fn the_search_finds_the_known_front_of_analytic_surfaces() {
     let out = scratch("search");
-    let file = out.join("s.toml");
-    let shipped = std::fs::read_to_string(cases().join("study/paper-36.toml")).unwrap();
-    let head = shipped.split("[search]").next().unwrap().replace(
-        "\"../immersed/",
-        &format!("\"{}/", cases().join("immersed").display()),
-    );
-    std::fs::write(
-        &file,
-        format!(
-            "{head}[search]\nmanufacturability = \"constraint\"\nmax_gaussian_curvature = 1e6\n\
-             population = 24\ngenerations = 40\n"
-        ),
-    )
+    let s = Study::load(&paper_36_with_search(
+        &out,
+        "manufacturability = \"constraint\"\nmax_gaussian_curvature = 1e6\n\
+         population = 24\ngenerations = 40\n",
+    ))
     .unwrap();
-    let s = Study::load(&file).unwrap();
     assert_eq!(s.designs.len(), 36);
     let eoa = |x: [f64; 3]| 4.0 - 2.0 * x[0] - 0.5 * x[2];
     let ca = |x: [f64; 3]| 1.0 - 2.0 * x[0] - 2.0 * x[1] + 2.0 * x[2];
@@ -234,21 +238,12 @@ fn the_search_finds_the_known_front_of_analytic_surfaces() {
 #[test]
 fn a_search_with_no_admissible_candidate_says_why() {
     let out = scratch("search-none");
-    let file = out.join("s.toml");
-    let shipped = std::fs::read_to_string(cases().join("study/paper-36.toml")).unwrap();
-    let head = shipped.split("[search]").next().unwrap().replace(
-        "\"../immersed/",
-        &format!("\"{}/", cases().join("immersed").display()),
-    );
-    std::fs::write(
-        &file,
-        format!(
-            "{head}[search]\nmanufacturability = \"constraint\"\nmax_gaussian_curvature = 1e-3\n\
-             population = 8\ngenerations = 1\n"
-        ),
-    )
+    let s = Study::load(&paper_36_with_search(
+        &out,
+        "manufacturability = \"constraint\"\nmax_gaussian_curvature = 1e-3\n\
+         population = 8\ngenerations = 1\n",
+    ))
     .unwrap();
-    let s = Study::load(&file).unwrap();
     for d in &s.designs {
         let dir = s.design_dir(&out, d);
         std::fs::create_dir_all(&dir).unwrap();
@@ -295,19 +290,14 @@ fn a_search_without_enough_designs_or_with_a_bad_table_is_refused() {
         e.contains("6 designs") && e.contains("10 coefficients"),
         "{e}"
     );
-    let shipped = std::fs::read_to_string(cases().join("study/paper-36.toml")).unwrap();
-    let head = shipped.split("[search]").next().unwrap().replace(
-        "\"../immersed/",
-        &format!("\"{}/", cases().join("immersed").display()),
-    );
-    let f = out.join("s.toml");
     for (table, what) in [
         ("manufacturability = \"constraint\"\n", "needs the bound"),
         ("x2 = [0.5, 0.1]\n", "not an interval"),
         ("population = 7\n", "even"),
     ] {
-        std::fs::write(&f, format!("{head}[search]\n{table}")).unwrap();
-        let e = Study::load(&f).unwrap_err().to_string();
+        let e = Study::load(&paper_36_with_search(&out, table))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("search.") && e.contains(what), "{e}");
     }
     std::fs::remove_dir_all(&out).unwrap();
