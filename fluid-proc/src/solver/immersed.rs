@@ -132,7 +132,6 @@ impl FluidSolver {
         let cut = match (&self.held_cut, self.hold_cut) {
             (Some(held), true) => held.clone(),
             _ => {
-                let cut = cut;
                 let mut band = HashSet::new();
                 let d = self.stab.shell_band;
                 if d > 0.0 {

@@ -137,7 +137,7 @@ pub struct FluidSolver {
     /// the window's coupling iterations when `Some` (see [`FluidSolver::hold_cut_elements`]).
     held_cut: Option<HashSet<(usize, [usize; 3])>>,
     hold_cut: bool,
-    /// Band elements (not cut) around the immersed surface.
+    /// Band elements (not cut) around the immersed surface; used only while there is one.
     band: Option<HashSet<(usize, [usize; 3])>>,
     /// Keep the ILU(0) factors across Newton iterations and steps while GMRES converges fast.
     reuse_preconditioner: bool,

@@ -392,7 +392,7 @@ impl FluidSolver {
             c_u: 0.0,
             body_force: self.body_force,
             cut: self.immersed.as_ref().map(|i| &i.2),
-            band: self.band.as_ref(),
+            band: self.immersed.as_ref().and(self.band.as_ref()),
         };
         let [power] = self.element_sums(true, |ev| [kernel.stabilization_power(ev)])?;
         Ok(power)

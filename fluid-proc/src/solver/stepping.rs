@@ -283,7 +283,7 @@ impl FluidSolver {
             c_u: lv.c_u,
             body_force: self.body_force,
             cut: self.immersed.as_ref().map(|i| &i.2),
-            band: self.band.as_ref(),
+            band: self.immersed.as_ref().and(self.band.as_ref()),
         };
         let mut matrix = matrix;
         self.asm.assemble(
