@@ -1,4 +1,5 @@
-//! Times one VMS assembly (tangent and residual) on a pipe mesh: `cargo run --release -p fluid-proc --example assembly_time -- M NZ`.
+//! Times the VMS assembly (tangent and residual, and the residual alone) on a pipe mesh, the
+//! fastest of REPS: `cargo run --release -p fluid-proc --example assembly_time -- M NZ REPS`.
 use fluid_proc::vms::{Fluid, Stabilization, VmsKernel};
 use iga::assembly::{Assembler, Mode};
 
@@ -11,8 +12,11 @@ fn main() {
         args.first().copied().unwrap_or(4),
         args.get(1).copied().unwrap_or(20),
     );
+    let reps = args.get(2).copied().unwrap_or(1).max(1);
     let mesh = fluid_proc::verify::pipe(0.5, 5.0, m, nz);
     let asm = Assembler::new(&mesh, 4);
+    // As the solver does on a rigid mesh: the basis evaluations kept between assemblies.
+    asm.keep_evaluations(1 << 30);
     let n = asm.num_dofs();
     let up: Vec<f64> = (0..n).map(|k| ((k as f64) * 0.37).sin()).collect();
     let k = VmsKernel {
@@ -30,15 +34,29 @@ fn main() {
     };
     let mut a = asm.matrix();
     let mut r = vec![0.0; n];
+    let ne = asm.elements().len();
     for mode in [Mode::Serial, Mode::Parallel] {
-        let t = std::time::Instant::now();
-        asm.assemble(&mesh, &k, Some(&mut a), Some(&mut r), mode)
-            .unwrap();
-        let s = t.elapsed().as_secs_f64();
-        println!(
-            "{mode:?}: {} elements, {n} dofs: {s:.3} s, {:.3} ms/element",
-            asm.elements().len(),
-            1e3 * s / asm.elements().len() as f64
-        );
+        for tangent in [true, false] {
+            let mut best = f64::INFINITY;
+            for _ in 0..reps {
+                let t = std::time::Instant::now();
+                asm.assemble(&mesh, &k, tangent.then_some(&mut a), Some(&mut r), mode)
+                    .unwrap();
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            if std::env::var_os("CHECKSUM").is_some() {
+                let bits = |v: &[f64]| v.iter().fold(0u64, |h, x| h.rotate_left(5) ^ x.to_bits());
+                println!("checksum {:x} {:x}", bits(a.values()), bits(&r));
+            }
+            let what = if tangent {
+                "tangent + residual"
+            } else {
+                "residual"
+            };
+            println!(
+                "{mode:?}, {what}: {ne} elements, {n} dofs: {best:.3} s, {:.3} ms/element",
+                1e3 * best / ne as f64
+            );
+        }
     }
 }

@@ -41,7 +41,10 @@
 //! (w_i, ∂ⱼw_i, q, ∂ⱼq) above, a function of the 19 trial quantities s = (u, ∇u, p, ∇p,
 //! Δu + ∇(∇·u)) (and u̇). ∂σ/∂s comes out of one evaluation of σ in forward-mode dual
 //! numbers, so the tangent K = Σ_q dx_q Bᵀ (∂σ/∂s) B_s is exact; the sum over the points is one
-//! GEMM per test component (faer).
+//! GEMM per test component (faer), whose right factor (∂σ/∂s) B_s is built row by row, each row
+//! a few runs over the element's basis functions (stored by component). The kernel is compiled
+//! for the baseline and for AVX2 with FMA and chosen at run time; both do the same operations in
+//! the same order, so their results are the same to the bit (tested).
 //!
 //! ## Tangent
 //! The unknowns X are the velocity and pressure coefficients at the new level; the kernel is told
@@ -157,14 +160,17 @@ struct Dual {
 }
 
 impl Dual {
+    #[inline(always)]
     fn constant(v: f64) -> Self {
         Self { v, d: [0.0; NS] }
     }
+    #[inline(always)]
     fn seeded(v: f64, k: usize, s: f64) -> Self {
         let mut d = [0.0; NS];
         d[k] = s;
         Self { v, d }
     }
+    #[inline(always)]
     fn scale(self, s: f64) -> Self {
         Self {
             v: self.v * s,
@@ -172,6 +178,7 @@ impl Dual {
         }
     }
     /// x^(−1/2).
+    #[inline(always)]
     fn rsqrt(self) -> Self {
         let r = 1.0 / self.v.sqrt();
         let dr = -0.5 * r / self.v;
@@ -180,6 +187,7 @@ impl Dual {
             d: self.d.map(|x| x * dr),
         }
     }
+    #[inline(always)]
     fn recip(self) -> Self {
         let r = 1.0 / self.v;
         let dr = -r * r;
@@ -192,6 +200,7 @@ impl Dual {
 
 impl std::ops::Add for Dual {
     type Output = Self;
+    #[inline(always)]
     fn add(mut self, o: Self) -> Self {
         self.v += o.v;
         for k in 0..NS {
@@ -203,6 +212,7 @@ impl std::ops::Add for Dual {
 
 impl std::ops::Sub for Dual {
     type Output = Self;
+    #[inline(always)]
     fn sub(mut self, o: Self) -> Self {
         self.v -= o.v;
         for k in 0..NS {
@@ -214,6 +224,7 @@ impl std::ops::Sub for Dual {
 
 impl std::ops::Mul for Dual {
     type Output = Self;
+    #[inline(always)]
     fn mul(self, o: Self) -> Self {
         let mut d = [0.0; NS];
         for k in 0..NS {
@@ -237,6 +248,7 @@ struct PointData {
 }
 
 /// The element metric G (reference coordinates in [−1, 1]) at q: (G, g·g, G:G).
+#[inline(always)]
 fn metric(ev: &ElementEval, q: usize) -> ([[f64; 3]; 3], f64, f64) {
     let el = ev.element().expect("an evaluated element");
     let (_, inv) = det_inv(ev.jacobian(q));
@@ -277,6 +289,7 @@ impl VmsKernel<'_> {
     }
 
     /// The trial quantities, u̇ and the point data at point q of the evaluated element.
+    #[inline(always)]
     fn point(
         &self,
         ev: &ElementEval,
@@ -374,6 +387,7 @@ impl VmsKernel<'_> {
     /// The point stress σ (16: the coefficients of w_i, ∂ⱼw_i, q, ∂ⱼq in the residual) from the
     /// trial quantities `s` (velocity-valued ones seeded with c_u, `a` with c_a along the
     /// velocity directions).
+    #[inline(always)]
     fn sigma(&self, s: &[Dual; NS], a: &[Dual; 3], pd: &PointData) -> [Dual; 16] {
         let rho = self.fluid.density;
         let mu = self.fluid.viscosity;
@@ -421,6 +435,7 @@ impl VmsKernel<'_> {
 }
 
 /// A Hessian stored as (xx, yy, zz, xy, xz, yz) as a symmetric matrix, and its trace.
+#[inline(always)]
 fn hessian_matrix(h: &[f64; 6]) -> ([[f64; 3]; 3], f64) {
     (
         [[h[0], h[3], h[4]], [h[3], h[1], h[5]], [h[4], h[5], h[2]]],
@@ -428,13 +443,26 @@ fn hessian_matrix(h: &[f64; 6]) -> ([[f64; 3]; 3], f64) {
     )
 }
 
+/// out += w x.
+#[inline(always)]
+fn axpy(out: &mut [f64], w: f64, x: &[f64]) {
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o += w * v;
+    }
+}
+
 /// Per-thread scratch of the element kernel.
 #[derive(Default)]
 struct Scratch {
     /// Test features, column-major 4 n_q × n: rows (N, ∂₀N, ∂₁N, ∂₂N) per point.
     gmat: Vec<f64>,
-    /// Per test component c, dx_q ∂σ_(c, f)/∂X: column-major 4 n_q × 4n.
+    /// Per test component c, dx_q ∂σ_(c, f)/∂X: row-major 4 n_q × 4n, rows (q, f), columns
+    /// the trial dofs ordered (k, B).
     mmat: [Vec<f64>; 4],
+    /// The Hessians of the basis functions at one point by entry (xx, yy, zz, xy, xz, yz),
+    /// and the diagonal entries plus the trace (the viscous term's dependence on u_k).
+    hess: [Vec<f64>; 6],
+    hdiag: [Vec<f64>; 3],
     /// One product, column-major n × 4n.
     kc: Vec<f64>,
 }
@@ -463,129 +491,175 @@ impl Kernel for VmsKernel<'_> {
 
     /// The residual R = Σ_q dx_q Bᵀσ_q and its tangent K = Σ_q dx_q Bᵀ (∂σ/∂s) B_s: the point
     /// tangent ∂σ/∂s from dual numbers, then per test component one GEMM over all points.
-    fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, mut fe: Option<&mut [f64]>) {
+    /// Compiled twice, for the baseline and for AVX2 with FMA, chosen at run time (the same
+    /// operations in the same order: the results are the same to the bit).
+    fn element(&self, ev: &ElementEval, ke: Option<&mut [f64]>, fe: Option<&mut [f64]>) {
+        SCRATCH.with_borrow_mut(|sc| {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU has the features `element_v3` is compiled for.
+                unsafe { self.element_v3(sc, ev, ke, fe) };
+                return;
+            }
+            self.element_impl(sc, ev, ke, fe);
+        });
+    }
+}
+
+impl VmsKernel<'_> {
+    /// [`Kernel::element`] compiled with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn element_v3(
+        &self,
+        sc: &mut Scratch,
+        ev: &ElementEval,
+        ke: Option<&mut [f64]>,
+        fe: Option<&mut [f64]>,
+    ) {
+        self.element_impl(sc, ev, ke, fe);
+    }
+
+    /// [`Kernel::element`]'s body.
+    #[inline(always)]
+    fn element_impl(
+        &self,
+        sc: &mut Scratch,
+        ev: &ElementEval,
+        ke: Option<&mut [f64]>,
+        mut fe: Option<&mut [f64]>,
+    ) {
         let n = ev.num_local();
         let nd = 4 * n;
         let nq = ev.num_points();
         let (ca, cu) = (self.c_a, self.c_u);
         let tau_scale = self.tau_scale(ev);
-        SCRATCH.with_borrow_mut(|sc| {
-            let want_k = ke.is_some();
-            if want_k {
-                sc.gmat.resize(4 * nq * n, 0.0);
-                for m in &mut sc.mmat {
-                    m.resize(4 * nq * nd, 0.0);
-                }
-                sc.kc.resize(n * nd, 0.0);
+        let want_k = ke.is_some();
+        if want_k {
+            sc.gmat.resize(4 * nq * n, 0.0);
+            for m in &mut sc.mmat {
+                m.resize(4 * nq * nd, 0.0);
             }
-            for q in 0..nq {
-                let dx = ev.dx(q);
-                let nv = ev.values(q);
-                let gr = ev.gradients(q);
-                let he = ev.hessians(q);
-                let (sv, av, pd) = self.point(ev, q, tau_scale);
-                // Seeds: velocity-valued quantities move with c_u, pressure ones with 1, and
-                // u̇ with c_a along the directions of u.
-                let s: [Dual; NS] = std::array::from_fn(|k| {
-                    let seed = if k == IP || (IGP..IGP + 3).contains(&k) {
-                        1.0
-                    } else {
-                        cu
-                    };
-                    Dual::seeded(sv[k], k, if want_k { seed } else { 0.0 })
-                });
-                let a: [Dual; 3] =
-                    std::array::from_fn(|i| Dual::seeded(av[i], i, if want_k { ca } else { 0.0 }));
-                let sig = self.sigma(&s, &a, &pd);
-                if let Some(fe) = fe.as_deref_mut() {
-                    for aa in 0..n {
-                        let (na, da) = (nv[aa], gr[aa]);
-                        for c in 0..4 {
-                            let mut r = na * sig[sigma_index(c, 0)].v;
-                            for j in 0..3 {
-                                r += da[j] * sig[sigma_index(c, j + 1)].v;
-                            }
-                            fe[4 * aa + c] += dx * r;
-                        }
-                    }
-                }
-                if !want_k {
-                    continue;
-                }
-                for aa in 0..n {
-                    let col = &mut sc.gmat[aa * 4 * nq + 4 * q..aa * 4 * nq + 4 * q + 4];
-                    col[0] = nv[aa];
-                    col[1] = gr[aa][0];
-                    col[2] = gr[aa][1];
-                    col[3] = gr[aa][2];
-                }
-                // dT[t][4c + f] = dx ∂σ_(c, f)/∂s_t: the point tangent, rows ordered by test
-                // component and feature so that each trial column is one 16-wide update.
-                let mut dt = [[0.0f64; 16]; NS];
-                for c in 0..4 {
-                    for f in 0..4 {
-                        let sg = &sig[sigma_index(c, f)];
-                        for t in 0..NS {
-                            dt[t][4 * c + f] = dx * sg.d[t];
-                        }
-                    }
-                }
-                // Columns of dx ∂σ/∂X for every trial dof (B, k) = Σ_t dT[t] (B_s)_(t, (B, k)).
-                let axpy = |acc: &mut [f64; 16], t: usize, v: f64| {
-                    for r in 0..16 {
-                        acc[r] += v * dt[t][r];
-                    }
+            sc.kc.resize(n * nd, 0.0);
+        }
+        for q in 0..nq {
+            let dx = ev.dx(q);
+            let nv = ev.values(q);
+            let gr = ev.gradients(q);
+            let he = ev.hessians(q);
+            let (sv, av, pd) = self.point(ev, q, tau_scale);
+            // Seeds: velocity-valued quantities move with c_u, pressure ones with 1, and
+            // u̇ with c_a along the directions of u.
+            let s: [Dual; NS] = std::array::from_fn(|k| {
+                let seed = if k == IP || (IGP..IGP + 3).contains(&k) {
+                    1.0
+                } else {
+                    cu
                 };
-                for b in 0..n {
-                    let (nb, db) = (nv[b], gr[b]);
-                    let (hm, lapb) = hessian_matrix(&he[b]);
+                Dual::seeded(sv[k], k, if want_k { seed } else { 0.0 })
+            });
+            let a: [Dual; 3] =
+                std::array::from_fn(|i| Dual::seeded(av[i], i, if want_k { ca } else { 0.0 }));
+            let sig = self.sigma(&s, &a, &pd);
+            if let Some(fe) = fe.as_deref_mut() {
+                for aa in 0..n {
+                    let (na, da) = (nv[aa], gr[aa]);
+                    for c in 0..4 {
+                        let mut r = na * sig[sigma_index(c, 0)].v;
+                        for j in 0..3 {
+                            r += da[j] * sig[sigma_index(c, j + 1)].v;
+                        }
+                        fe[4 * aa + c] += dx * r;
+                    }
+                }
+            }
+            if !want_k {
+                continue;
+            }
+            for aa in 0..n {
+                let col = &mut sc.gmat[aa * 4 * nq + 4 * q..aa * 4 * nq + 4 * q + 4];
+                col[0] = nv[aa];
+                col[1] = gr[aa][0];
+                col[2] = gr[aa][1];
+                col[3] = gr[aa][2];
+            }
+            // Row (q, f) of test component c's matrix, over the trial dofs ordered (k, B):
+            // dx ∂σ_(c, f)/∂X_(B, k) = Σ_t dx ∂σ_(c, f)/∂s_t (B_s)_(t, (B, k)), each term one
+            // run over the basis functions B of the point's features (N_B, ∂ⱼN_B, the
+            // Hessian's entries and trace), all stored by component.
+            let gc = ev.gradients_by_component(q);
+            for (l, row) in sc.hess.iter_mut().enumerate() {
+                row.clear();
+                row.extend(he.iter().map(|h| h[l]));
+            }
+            // ∂ₖ(Δu + ∇(∇·u))ₖ/∂u_(B, k): the diagonal Hessian entries plus the trace.
+            for (k, row) in sc.hdiag.iter_mut().enumerate() {
+                row.clear();
+                row.extend(he.iter().map(|h| h[k] + (h[0] + h[1] + h[2])));
+            }
+            // The Hessian entry (j, k) as an index of (xx, yy, zz, xy, xz, yz).
+            const HIDX: [[usize; 3]; 3] = [[0, 3, 4], [3, 1, 5], [4, 5, 2]];
+            for c in 0..4 {
+                let m = &mut sc.mmat[c];
+                for f in 0..4 {
+                    let d = &sig[sigma_index(c, f)].d;
+                    let at = (4 * q + f) * nd;
+                    let row = &mut m[at..at + nd];
                     for k in 0..4 {
-                        let mut acc = [0.0f64; 16];
+                        let out = &mut row[k * n..(k + 1) * n];
                         if k < 3 {
-                            axpy(&mut acc, k, nb);
+                            let w = dx * d[k];
+                            for (o, &v) in out.iter_mut().zip(nv) {
+                                *o = w * v;
+                            }
                             for j in 0..3 {
-                                axpy(&mut acc, igu(k, j), db[j]);
-                                axpy(
-                                    &mut acc,
-                                    IVISC + j,
-                                    hm[j][k] + if j == k { lapb } else { 0.0 },
-                                );
+                                axpy(out, dx * d[igu(k, j)], gc[j]);
+                                let h = if j == k {
+                                    &sc.hdiag[k]
+                                } else {
+                                    &sc.hess[HIDX[j][k]]
+                                };
+                                axpy(out, dx * d[IVISC + j], h);
                             }
                         } else {
-                            axpy(&mut acc, IP, nb);
+                            let w = dx * d[IP];
+                            for (o, &v) in out.iter_mut().zip(nv) {
+                                *o = w * v;
+                            }
                             for j in 0..3 {
-                                axpy(&mut acc, IGP + j, db[j]);
+                                axpy(out, dx * d[IGP + j], gc[j]);
                             }
                         }
-                        let at = (4 * b + k) * 4 * nq + 4 * q;
-                        for c in 0..4 {
-                            sc.mmat[c][at..at + 4].copy_from_slice(&acc[4 * c..4 * c + 4]);
-                        }
                     }
                 }
             }
-            let Some(ke) = ke else {
-                return;
-            };
-            let rows = 4 * nq;
-            for c in 0..4 {
-                faer::linalg::matmul::matmul(
-                    faer::MatMut::from_column_major_slice_mut(&mut sc.kc, n, nd),
-                    faer::Accum::Replace,
-                    faer::MatRef::from_column_major_slice(&sc.gmat, rows, n).transpose(),
-                    faer::MatRef::from_column_major_slice(&sc.mmat[c], rows, nd),
-                    1.0,
-                    faer::Par::Seq,
-                );
-                iga::clear_upper_simd_state();
-                for aa in 0..n {
-                    let row = &mut ke[(4 * aa + c) * nd..(4 * aa + c + 1) * nd];
-                    for (j, r) in row.iter_mut().enumerate() {
-                        *r += sc.kc[j * n + aa];
+        }
+        let Some(ke) = ke else {
+            return;
+        };
+        let rows = 4 * nq;
+        for c in 0..4 {
+            faer::linalg::matmul::matmul(
+                faer::MatMut::from_column_major_slice_mut(&mut sc.kc, n, nd),
+                faer::Accum::Replace,
+                faer::MatRef::from_column_major_slice(&sc.gmat, rows, n).transpose(),
+                faer::MatRef::from_row_major_slice(&sc.mmat[c], rows, nd),
+                1.0,
+                faer::Par::Seq,
+            );
+            iga::clear_upper_simd_state();
+            // kc's columns are the trial dofs ordered (k, B); ke's (B, k).
+            for aa in 0..n {
+                let row = &mut ke[(4 * aa + c) * nd..(4 * aa + c + 1) * nd];
+                for k in 0..4 {
+                    for bb in 0..n {
+                        row[4 * bb + k] += sc.kc[(k * n + bb) * n + aa];
                     }
                 }
             }
-        });
+        }
     }
 }
 
@@ -599,6 +673,67 @@ mod tests {
     fn noise(k: usize) -> f64 {
         let x = ((k as f64 + 1.0) * 12.9898).sin() * 43758.5453;
         2.0 * (x - x.floor()) - 1.0
+    }
+
+    /// The AVX2 build of the element kernel and the baseline one give the same element
+    /// matrix and residual to the bit (the same operations in the same order), on a rough
+    /// state with every term active.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_kernel_is_the_baseline_kernel_to_the_bit() {
+        if !(std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma"))
+        {
+            eprintln!("this CPU has no AVX2 with FMA: nothing to compare (reported, not a pass)");
+            return;
+        }
+        let mp = block([0.0; 3], [1.0, 0.8, 1.2]).refined(2, 2).unwrap();
+        let (x0, _) = mp.global_points();
+        let x: Vec<[f64; 3]> = x0
+            .iter()
+            .map(|p| [p[0] + 0.2 * p[1] * p[2], p[1] + 0.1 * p[0] * p[0], p[2]])
+            .collect();
+        let mp = mp.deformed(&x);
+        let n = 4 * mp.num_global();
+        let up: Vec<f64> = (0..n).map(|k| 20.0 * noise(k)).collect();
+        let acc: Vec<f64> = (0..n).map(|k| 300.0 * noise(k + 7 * n)).collect();
+        let mv: Vec<f64> = (0..3 * mp.num_global())
+            .map(|k| 5.0 * noise(k + 3 * n))
+            .collect();
+        let k = VmsKernel {
+            fluid: Fluid::BLOOD,
+            stab: Stabilization::default(),
+            up: &up,
+            acc: Some(&acc),
+            mesh_velocity: Some(&mv),
+            dt: Some(1e-3),
+            c_a: 2000.0,
+            c_u: 0.8,
+            body_force: [1.0, -2.0, 3.0],
+            cut: None,
+            band: None,
+        };
+        let el = iga::assembly::elements(&mp)[3];
+        let mut ev = ElementEval::with_hessians(&mp, el.patch, [3, 3, 3]);
+        ev.compute(&mp, &el).unwrap();
+        let nd = 4 * ev.num_local();
+        let run = |v3: bool| {
+            let (mut ke, mut fe) = (vec![0.0; nd * nd], vec![0.0; nd]);
+            SCRATCH.with_borrow_mut(|sc| {
+                if v3 {
+                    // SAFETY: the features were detected above.
+                    unsafe { k.element_v3(sc, &ev, Some(&mut ke), Some(&mut fe)) }
+                } else {
+                    k.element_impl(sc, &ev, Some(&mut ke), Some(&mut fe));
+                }
+            });
+            (ke, fe)
+        };
+        let (base, fast) = (run(false), run(true));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert!(base.0.iter().any(|&v| v != 0.0));
+        assert_eq!(bits(&base.0), bits(&fast.0), "element matrices differ");
+        assert_eq!(bits(&base.1), bits(&fast.1), "element residuals differ");
     }
 
     #[test]
