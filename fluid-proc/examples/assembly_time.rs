@@ -1,7 +1,10 @@
 //! Times the VMS assembly (tangent and residual, and the residual alone) on a pipe mesh, the
-//! fastest of REPS: `cargo run --release -p fluid-proc --example assembly_time -- M NZ REPS`.
+//! fastest of REPS, then the two halves of a GMRES iteration on its tangent (a node-block
+//! product and a block ILU(0) solve, serial): `cargo run --release -p fluid-proc --example
+//! assembly_time -- M NZ REPS`.
 use fluid_proc::vms::{Fluid, Stabilization, VmsKernel};
 use iga::assembly::{Assembler, Mode};
+use iga::krylov::{BlockCsr, BlockIlu0, LinearOperator, Preconditioner};
 
 fn main() {
     let args: Vec<usize> = std::env::args()
@@ -59,4 +62,30 @@ fn main() {
             );
         }
     }
+    let csr = BlockCsr::<4>::from_csc(&a).unwrap();
+    let ilu = BlockIlu0::new(&csr).unwrap();
+    let x: Vec<f64> = (0..n).map(|k| ((k as f64) * 0.11).cos()).collect();
+    let (mut y, mut z) = (vec![0.0; n], vec![0.0; n]);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let (mut best_a, mut best_m) = (f64::INFINITY, f64::INFINITY);
+    pool.install(|| {
+        for _ in 0..20 * reps {
+            let t = std::time::Instant::now();
+            csr.apply(&x, &mut y);
+            best_a = best_a.min(t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            Preconditioner::apply(&ilu, &x, &mut z);
+            best_m = best_m.min(t.elapsed().as_secs_f64());
+        }
+    });
+    if std::env::var_os("CHECKSUM").is_some() {
+        let bits = |v: &[f64]| v.iter().fold(0u64, |h, x| h.rotate_left(5) ^ x.to_bits());
+        println!("checksum {:x} {:x}", bits(&y), bits(&z));
+    }
+    println!(
+        "block product {:.2} ms, block ILU(0) solve {:.2} ms ({} block rows, one thread)",
+        1e3 * best_a,
+        1e3 * best_m,
+        n / 4
+    );
 }

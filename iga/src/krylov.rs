@@ -398,15 +398,20 @@ impl<const B: usize> LinearOperator for BlockCsr<B> {
     }
 }
 
-/// s += sign · A x for the row-major B × B block at the start of `a`.
+/// s += sign · A x for the row-major B × B block at the start of `a` (f64 or f32 entries).
 #[inline(always)]
-fn block_mul_add<const B: usize>(a: &[f64], x: &[f64], s: &mut [f64; B], sign: f64) {
+fn block_mul_add<const B: usize, T: Copy + Into<f64>>(
+    a: &[T],
+    x: &[f64],
+    s: &mut [f64; B],
+    sign: f64,
+) {
     let a = &a[..B * B];
     let x = &x[..B];
     for r in 0..B {
         let mut t = 0.0;
         for c in 0..B {
-            t += a[r * B + c] * x[c];
+            t += a[r * B + c].into() * x[c];
         }
         s[r] += sign * t;
     }
@@ -460,12 +465,21 @@ fn invert_block<const B: usize>(a: &[f64]) -> Option<[[f64; B]; B]> {
 /// Against the scalar [`Ilu0`] of the same matrix: the coupling of the unknowns of one control
 /// point (velocity and pressure) is factored exactly, and the factorization moves B² fewer
 /// indices.
+///
+/// The factors are computed in f64 and applied from an f32 copy: the two sweeps read every
+/// factor block once per application and are bound by memory, so half the bytes is most of
+/// half the time, while the rounding (a relative 6e-8 on each entry) is far below the
+/// incompleteness of the factorization itself. The preconditioned operator changes; the
+/// solution GMRES converges to does not (its residual is of A, in f64).
 #[derive(Clone, Debug)]
 pub struct BlockIlu0<const B: usize> {
     nb: usize,
     row_ptr: Vec<usize>,
     col_idx: Vec<usize>,
+    /// The factors, f64, as computed (the workspace of the next factorization).
     lu: Vec<f64>,
+    /// The factors rounded to f32, as applied.
+    lu32: Vec<f32>,
     diag: Vec<usize>,
 }
 
@@ -482,6 +496,7 @@ impl<const B: usize> BlockIlu0<B> {
             row_ptr: a.row_ptr.clone(),
             col_idx: a.col_idx.clone(),
             lu: Vec::new(),
+            lu32: Vec::new(),
             diag,
         };
         f.refactor(a)?;
@@ -560,13 +575,16 @@ impl<const B: usize> BlockIlu0<B> {
                 lu[d + r * B..d + (r + 1) * B].copy_from_slice(&inv[r]);
             }
         }
+        self.lu32.clear();
+        self.lu32.extend(self.lu.iter().map(|&v| v as f32));
         Ok(())
     }
 }
 
-impl<const B: usize> Preconditioner for BlockIlu0<B> {
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let (rp, ci, lu, diag) = (&self.row_ptr, &self.col_idx, &self.lu, &self.diag);
+impl<const B: usize> BlockIlu0<B> {
+    /// z = (LU)⁻¹ r with the factors `lu` (f64 or their f32 copy).
+    fn sweeps<T: Copy + Into<f64>>(&self, lu: &[T], r: &[f64], z: &mut [f64]) {
+        let (rp, ci, diag) = (&self.row_ptr, &self.col_idx, &self.diag);
         let bb = B * B;
         for i in 0..self.nb {
             let mut s = [0.0; B];
@@ -586,6 +604,18 @@ impl<const B: usize> Preconditioner for BlockIlu0<B> {
             block_mul_add(&lu[diag[i] * bb..], &s, &mut t, 1.0);
             z[i * B..(i + 1) * B].copy_from_slice(&t);
         }
+    }
+
+    /// z = (LU)⁻¹ r with the f64 factors (what [`Preconditioner::apply`] rounds).
+    pub fn apply_f64(&self, r: &[f64], z: &mut [f64]) {
+        self.sweeps(&self.lu, r, z);
+    }
+}
+
+impl<const B: usize> Preconditioner for BlockIlu0<B> {
+    /// z = (LU)⁻¹ r with the f32 copy of the factors.
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.sweeps(&self.lu32, r, z);
     }
 }
 
@@ -981,7 +1011,7 @@ mod tests {
         let block = BlockIlu0::new(&BlockCsr::<1>::from_csc(&a).unwrap()).unwrap();
         let (mut z1, mut z2) = (vec![0.0; b.len()], vec![0.0; b.len()]);
         scalar.apply(&b, &mut z1);
-        block.apply(&b, &mut z2);
+        block.apply_f64(&b, &mut z2);
         let scale = z1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         assert!(max_abs_diff(&z1, &z2) < 1e-12 * scale);
     }
@@ -1008,10 +1038,21 @@ mod tests {
             let ilu = BlockIlu0::new(&bsr).unwrap();
             let r: Vec<f64> = (0..a.nrows()).map(|i| (0.11 * i as f64).cos()).collect();
             let (mut z, mut y) = (vec![0.0; r.len()], vec![0.0; r.len()]);
-            ilu.apply(&r, &mut z);
+            ilu.apply_f64(&r, &mut z);
             bsr.apply(&z, &mut y);
             let err = max_abs_diff(&y, &r);
             assert!(err < 1e-10, "lower {lower}: {err}");
+            // Applied from the f32 copy, it is the exact LU to f32's rounding: the factors'
+            // relative 2⁻²⁴ times the growth through the sweeps.
+            let mut z32 = vec![0.0; r.len()];
+            Preconditioner::apply(&ilu, &r, &mut z32);
+            let scale = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let dev = max_abs_diff(&z32, &z) / scale;
+            assert!(
+                dev < 5e-7 && dev > 1e-10,
+                "lower {lower}: f32 vs f64 factors {dev:e}"
+            );
+            eprintln!("lower {lower}: f32 factors deviate by {dev:e} (relative)");
         }
     }
 
