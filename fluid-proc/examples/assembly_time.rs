@@ -66,7 +66,10 @@ fn main() {
     let ilu = BlockIlu0::new(&csr).unwrap();
     let x: Vec<f64> = (0..n).map(|k| ((k as f64) * 0.11).cos()).collect();
     let (mut y, mut z) = (vec![0.0; n], vec![0.0; n]);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let (mut best_a, mut best_m) = (f64::INFINITY, f64::INFINITY);
     pool.install(|| {
         for _ in 0..20 * reps {
