@@ -72,11 +72,23 @@ pub struct CycleSpec {
     pub peak_band: f64,
 }
 
-/// The mean of the last `n` values of a series (of all of them if it is shorter; NaN if
-/// it is empty): what the quasi-steady runs report.
-pub fn mean_last(v: &[f64], n: usize) -> f64 {
-    let tail = &v[v.len().saturating_sub(n)..];
-    tail.iter().sum::<f64>() / tail.len() as f64
+/// The median of the last `n` values of a series (of all of them if it is shorter; NaN if
+/// it is empty): the quasi-steady figure of a study. Robust to a one-step spike: the Gorlin
+/// EOA divides by the square root of a pressure drop of a few mmHg read at a probe in the
+/// jet, so one step's pressure fluctuation can halve or double it (the paper's design
+/// (0.05, 0.1, 0.5): 1.98 cm² at one step of a run otherwise at 3.1–3.3 cm²).
+pub fn median_last(v: &[f64], n: usize) -> f64 {
+    let mut tail = v[v.len().saturating_sub(n)..].to_vec();
+    if tail.is_empty() {
+        return f64::NAN;
+    }
+    tail.sort_by(f64::total_cmp);
+    let m = tail.len() / 2;
+    if tail.len() % 2 == 1 {
+        tail[m]
+    } else {
+        0.5 * (tail[m - 1] + tail[m])
+    }
 }
 
 fn flow() -> String {
@@ -389,6 +401,16 @@ pub fn describe(f: &CycleFigures) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The median of the last n: odd and even counts, a spike ignored, short and empty series.
+    #[test]
+    fn the_median_of_the_last_steps_ignores_a_spike() {
+        let v = [9.0, 3.0, 1.0, 100.0, 2.0];
+        assert_eq!(median_last(&v, 3), 2.0);
+        assert_eq!(median_last(&v, 4), 2.5);
+        assert_eq!(median_last(&v, 10), 3.0);
+        assert!(median_last(&[], 3).is_nan());
+    }
 
     /// A synthetic cycle with known figures: Q = 400 sin(π t/0.3) mL/s over 0–0.3 s, then
     /// −20 mL/s (leak) to 0.86 s; EOA 3 cm² flat; CA 0 until 0.32 s, then 2 cm².

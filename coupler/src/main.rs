@@ -714,7 +714,9 @@ fn study_cmd(
     };
     // The table of what is there, and the designs that failed.
     let table = |s: &study::Study| -> ExitCode {
-        if let Err(e) = study::results::write_table(s, out) {
+        if let Err(e) =
+            study::refresh_figures(s, out).and_then(|_| study::results::write_table(s, out))
+        {
             eprintln!("valsalva: error: {e}");
             return ExitCode::FAILURE;
         }

@@ -13,7 +13,7 @@
 //! [quasi_steady]             # the paper's Appendix A pair, in the rigid (or deforming) root
 //! closing = "../immersed/closing-valve-m0.toml"   # inlet 0 mmHg: CA
 //! opening = "../immersed/opening-valve-m0.toml"   # inlet 120 mmHg: EOA
-//! average = 10               # the figures are means over the last `average` steps
+//! average = 10               # the figures are medians over the last `average` steps
 //! # steps = 30               # both runs' steps (default: the cases')
 //!
 //! # [cycle]
@@ -35,7 +35,8 @@
 //! `DIR/designs/design-NNN/result.json` ([`DesignResult`]):
 //! - quasi-steady: the closing run's CA (surface measure, `valve.ca`, and the paper's pair
 //!   count, `valve.ca_pairs`) and regurgitant flow, the opening run's Gorlin EOA and forward
-//!   flow, each the mean over the last `average` steps;
+//!   flow, each the median over the last `average` steps ([`crate::cycle::median_last`]:
+//!   one step's pressure spike at the jet probe must not move a design's EOA);
 //! - cycle: the run's cycle figures ([`crate::cycle::CycleFigures`]: the EOA at peak
 //!   systole, the largest CA over diastole, opening and closing times, volumes);
 //! - both: the leaflet metrics of the geometry (area, free-edge length, height, belly depth,
@@ -45,7 +46,8 @@
 //! **Executors.** Every design is one process, `valsalva study STUDY --out DIR --design N`
 //! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
 //! A study is resumable: a design with a `result.json` is done and skipped (a failed one is
-//! run again with `--retry-failed`); a design whose process was stopped resumes its runs from
+//! run again with `--retry-failed`), its figures read again off its runs' `summary.json`
+//! ([`refresh_figures`]); a design whose process was stopped resumes its runs from
 //! their checkpoints, if the base cases write them. Stopping the study (SIGINT/SIGTERM) stops
 //! its designs; if it is killed outright, its designs are killed with it (their results so far
 //! stay).
@@ -443,37 +445,82 @@ fn run_design(
         };
         let sum = crate::run::run_loaded(case, &opts, bin_dir.clone())
             .map_err(|(e, _)| format!("{name} run: {e}"))?;
-        let get = |k: &str| -> Result<&[f64], String> {
-            sum.series
-                .get(k)
-                .map(Vec::as_slice)
-                .ok_or_else(|| format!("{name} run: no series `{k}`"))
-        };
-        let n = study.average;
-        let mean_last = crate::cycle::mean_last;
-        match name.as_str() {
-            "closing" => {
-                r.ca = Some(mean_last(get("valve.ca")?, n));
-                r.ca_pairs = Some(mean_last(get("valve.ca_pairs")?, n));
-                r.regurgitant_flow = Some(-mean_last(get("fluid.outlet_flow_rate")?, n));
-            }
-            "opening" => {
-                r.eoa = Some(mean_last(get("fluid.gorlin_eoa")?, n));
-                r.forward_flow = Some(mean_last(get("fluid.outlet_flow_rate")?, n));
-            }
-            _ => {
-                let f = sum.cycle.clone().ok_or("cycle run: no cycle figures")?;
-                r.eoa = f.eoa_peak_systole;
-                r.ca = f.ca_max_diastole;
-                r.ca_pairs = f.ca_pairs_max_diastole;
-                r.t_open = f.t_open;
-                r.t_close = f.t_close;
-                r.forward_volume = Some(f.forward_volume);
-                r.regurgitant_volume = Some(f.regurgitant_volume);
-            }
+        figures(study, name, &sum, r)?;
+    }
+    Ok(())
+}
+
+/// The figures of run `name` of a design, read off its summary into `r`: quasi-steady, the
+/// medians of the last `average` steps ([`crate::cycle::median_last`]); cycle, the run's
+/// cycle figures.
+fn figures(
+    study: &Study,
+    name: &str,
+    sum: &crate::output::Summary,
+    r: &mut DesignResult,
+) -> Result<(), String> {
+    let get = |k: &str| -> Result<&[f64], String> {
+        sum.series
+            .get(k)
+            .map(Vec::as_slice)
+            .ok_or_else(|| format!("{name} run: no series `{k}`"))
+    };
+    let n = study.average;
+    let median = crate::cycle::median_last;
+    match name {
+        "closing" => {
+            r.ca = Some(median(get("valve.ca")?, n));
+            r.ca_pairs = Some(median(get("valve.ca_pairs")?, n));
+            r.regurgitant_flow = Some(-median(get("fluid.outlet_flow_rate")?, n));
+        }
+        "opening" => {
+            r.eoa = Some(median(get("fluid.gorlin_eoa")?, n));
+            r.forward_flow = Some(median(get("fluid.outlet_flow_rate")?, n));
+        }
+        _ => {
+            let f = sum.cycle.clone().ok_or("cycle run: no cycle figures")?;
+            r.eoa = f.eoa_peak_systole;
+            r.ca = f.ca_max_diastole;
+            r.ca_pairs = f.ca_pairs_max_diastole;
+            r.t_open = f.t_open;
+            r.t_close = f.t_close;
+            r.forward_volume = Some(f.forward_volume);
+            r.regurgitant_volume = Some(f.regurgitant_volume);
         }
     }
     Ok(())
+}
+
+/// Reads the figures of every design done in `out` again off its runs' `summary.json`, and
+/// rewrites its `result.json` where they changed: the table always holds what the runs'
+/// series give by this version's rule (a study resumed after the rule changed is not a
+/// mixture). A design whose runs' summaries are gone keeps its result.
+///
+/// # Errors
+/// When a result cannot be written.
+pub fn refresh_figures(study: &Study, out: &Path) -> Result<usize, CouplerError> {
+    let mut changed = 0;
+    for d in &study.designs {
+        let dir = study.design_dir(out, d);
+        let Some(old) = DesignResult::read(&dir) else {
+            continue;
+        };
+        if old.status != "ok" {
+            continue;
+        }
+        let mut r = old.clone();
+        let fresh = study.runs.iter().all(|(name, _)| {
+            std::fs::read_to_string(dir.join(name).join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<crate::output::Summary>(&t).ok())
+                .is_some_and(|sum| figures(study, name, &sum, &mut r).is_ok())
+        });
+        if fresh && r != old {
+            r.write(&dir)?;
+            changed += 1;
+        }
+    }
+    Ok(changed)
 }
 
 /// What [`run`] did.
@@ -506,6 +553,10 @@ pub fn run(
     let mut info = StudyInfoOut::default();
     let todo = study.todo(out, retry_failed);
     info.skipped = study.designs.len() - todo.len();
+    let changed = refresh_figures(study, out)?;
+    if changed > 0 {
+        eprintln!("valsalva study: {changed} done designs' figures read again off their runs");
+    }
     results::write_table(study, out)?;
     let mut running: Vec<(DesignPoint, std::process::Child)> = Vec::new();
     let mut next = 0;

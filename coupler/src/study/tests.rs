@@ -145,6 +145,69 @@ fn the_table_ranks_the_designs_and_draws_the_front() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// A done design's figures are read again off its runs' series, by the median of the last
+/// `average` steps: a design written with the mean of a series with one spike (the design
+/// (0.05, 0.1, 0.5)'s opening run: 1.98 cm² among 3.1–3.3, and 4.59 the next step) is
+/// corrected, one without runs kept as it is.
+#[test]
+fn done_designs_are_read_again_off_their_runs_by_the_median() {
+    let s = Study::load(&cases().join("study/paper-36.toml")).unwrap();
+    let out = scratch("refresh");
+    let eoa = [
+        3.4625, 3.6801, 1.9771, 4.5884, 3.2339, 3.3242, 3.3399, 3.3296, 3.2874, 3.2489, 3.1437,
+        3.2403,
+    ];
+    let ca = [3.3; 12];
+    let mean10 = eoa[2..].iter().sum::<f64>() / 10.0;
+    for id in [0, 1] {
+        let d = &s.designs[id];
+        let dir = s.design_dir(&out, d);
+        std::fs::create_dir_all(&dir).unwrap();
+        DesignResult {
+            status: "ok".into(),
+            eoa: Some(mean10),
+            ca: Some(3.3),
+            ..DesignResult::new(d)
+        }
+        .write(&dir)
+        .unwrap();
+        if id == 1 {
+            continue;
+        }
+        for (name, series) in [
+            ("closing", [("valve.ca", ca), ("valve.ca_pairs", ca)]),
+            (
+                "opening",
+                [("fluid.gorlin_eoa", eoa), ("fluid.gorlin_q", ca)],
+            ),
+        ] {
+            let mut sum = crate::output::Summary::default();
+            for (k, v) in series {
+                sum.series.insert(k.into(), v.to_vec());
+            }
+            sum.series
+                .insert("fluid.outlet_flow_rate".into(), vec![-20.0; 12]);
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+            sum.write(&dir.join(name)).unwrap();
+        }
+    }
+    assert_eq!(refresh_figures(&s, &out).unwrap(), 1);
+    let r = |id: usize| DesignResult::read(&s.design_dir(&out, &s.designs[id])).unwrap();
+    // The sorted last ten: 1.9771 3.1437 3.2339 3.2403 3.2489 | 3.2874 3.3242 3.3296 3.3399
+    // 4.5884; the mean 3.27134.
+    assert!(
+        (r(0).eoa.unwrap() - 3.26815).abs() < 1e-12,
+        "{:?}",
+        r(0).eoa
+    );
+    assert!((mean10 - 3.27134).abs() < 1e-12);
+    assert_eq!(r(0).regurgitant_flow, Some(20.0));
+    assert_eq!(r(1).eoa, Some(mean10));
+    // Read again, nothing changes.
+    assert_eq!(refresh_figures(&s, &out).unwrap(), 0);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
 /// The shipped `paper-36` study with its `[search]` table replaced by `search` (a TOML body),
 /// written to `out/s.toml`: its path.
 fn paper_36_with_search(out: &std::path::Path, search: &str) -> std::path::PathBuf {

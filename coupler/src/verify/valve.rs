@@ -24,7 +24,7 @@
 
 use super::{Row, Setup, ok, series};
 use crate::case::Case;
-use crate::cycle::mean_last;
+use crate::cycle::median_last;
 use crate::output::Summary;
 
 const CASE: &str = "immersed-valve";
@@ -56,7 +56,7 @@ fn common_rows(tag: &str, sum: &Summary, passes: f64, guard: f64) -> Result<Vec<
     ])
 }
 
-/// The steps (of 1 ms) over which the quasi-steady figures are averaged: the last of each run.
+/// The steps (of 1 ms) whose median is a quasi-steady figure: the last of each run.
 const QUASI_STEADY: usize = 10;
 
 /// The two lumen meshes of the quasi-steady pair. The coarse one halves M0's axial elements and
@@ -207,21 +207,21 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         // Reached: 3.3e-7 on M0, 2.0e-7 on the coarse mesh (30 steps; 8.4 and 7.9 passes).
         rows.extend(common_rows(tag, &sum, 12.0, 3e-6)?);
         let n = QUASI_STEADY;
-        let regurgitant = -mean_last(series(&sum, "fluid.outlet_flow_rate")?, n);
+        let regurgitant = -median_last(series(&sum, "fluid.outlet_flow_rate")?, n);
         rows.push(Row::at_most(
             CASE,
             format!(
-                "{tag}: regurgitant flow over the last {n} steps / the systolic flow scale \
+                "{tag}: regurgitant flow over the last {n} steps (median) / the systolic flow scale \
                  ({SYSTOLIC_FLOW} mL/s)"
             ),
             regurgitant / SYSTOLIC_FLOW,
             0.01,
         ));
-        let area = mean_last(series(&sum, "valve.ca")?, n);
+        let area = median_last(series(&sum, "valve.ca")?, n);
         rows.push(Row::reported(
             CASE,
             format!(
-                "{tag}: CA against the surfaces over the last {n} steps, cm² (the paper's 4.54 \
+                "{tag}: CA against the surfaces over the last {n} steps (median), cm² (the paper's 4.54 \
                  with a deforming wall; the shell-only closure 1.29–1.87)"
             ),
             area,
@@ -229,8 +229,8 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         ));
         rows.push(Row::reported(
             CASE,
-            format!("{tag}: CA by the paper's pair count over the last {n} steps, cm²"),
-            mean_last(series(&sum, "valve.ca_pairs")?, n),
+            format!("{tag}: CA by the paper's pair count over the last {n} steps (median), cm²"),
+            median_last(series(&sum, "valve.ca_pairs")?, n),
             4.54,
         ));
         ca.push(area);
@@ -244,14 +244,14 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         // Reached: 6.1e-8 on M0, 3.8e-8 on the coarse mesh (30 steps; 7.5 and 7.6 passes).
         rows.extend(common_rows(tag, &sum, 12.0, 3e-7)?);
         let n = QUASI_STEADY;
-        let area = mean_last(series(&sum, "fluid.gorlin_eoa")?, n);
+        let area = median_last(series(&sum, "fluid.gorlin_eoa")?, n);
         rows.push(Row::reported(
             CASE,
             format!(
-                "{tag}: the Gorlin EOA over the last {n} steps, cm² (Q {:.1} mL/s, Δp {:.2} \
+                "{tag}: the Gorlin EOA over the last {n} steps (median), cm² (Q {:.1} mL/s, Δp {:.2} \
                  mmHg; the paper's 3.92 with a deforming wall)",
-                mean_last(series(&sum, "fluid.gorlin_q")?, n),
-                mean_last(series(&sum, "fluid.gorlin_dp")?, n),
+                median_last(series(&sum, "fluid.gorlin_q")?, n),
+                median_last(series(&sum, "fluid.gorlin_dp")?, n),
             ),
             area,
             3.92,
@@ -289,10 +289,10 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     rows.push(Row::reported(
         CASE,
         format!(
-            "closing, deforming wall: regurgitant flow into the LV over the last {n} steps / \
+            "closing, deforming wall: regurgitant flow into the LV over the last {n} steps (median) / \
              the systolic flow scale ({SYSTOLIC_FLOW} mL/s)"
         ),
-        mean_last(series(&sum, "fluid.inlet_flow_rate")?, n) / SYSTOLIC_FLOW,
+        median_last(series(&sum, "fluid.inlet_flow_rate")?, n) / SYSTOLIC_FLOW,
         0.01,
     ));
     for (key, what) in [
@@ -302,9 +302,9 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
         rows.push(Row::reported(
             CASE,
             format!(
-                "closing, deforming wall: CA {what} over the last {n} steps, cm² (the paper's 4.54)"
+                "closing, deforming wall: CA {what} over the last {n} steps (median), cm² (the paper's 4.54)"
             ),
-            mean_last(series(&sum, key)?, n),
+            median_last(series(&sum, key)?, n),
             4.54,
         ));
     }

@@ -49,8 +49,8 @@ fn quick_study(dir: &std::path::Path, points: &str) -> std::path::PathBuf {
     file
 }
 
-/// Row `k` of a study's table holds design k's runs' own figures (the means of their last two
-/// steps), and each of its runs built that design.
+/// Row `k` of a study's table holds design k's runs' own figures (the medians of their last
+/// two steps: their means), and each of its runs built that design.
 fn assert_row_is_its_runs(out: &std::path::Path, row: &serde_json::Value, k: usize) {
     assert_eq!(row["status"], "ok", "{row}");
     let d = out.join(format!("designs/design-{k:03}"));
