@@ -43,6 +43,12 @@ pub struct Assembler {
     /// Per node, its sorted neighbour nodes (the node-level pattern).
     pub(super) nbr_ptr: Vec<usize>,
     pub(super) nbr: Vec<usize>,
+    /// Per element e, at `pos_ptr[e]..pos_ptr[e + 1]`, the value-array position of each block
+    /// (row node a, column node b) of its nodes, at `b · n_e + a` ([`Self::position`]): the
+    /// scatter's map, found once here instead of by a binary search per block per assembly
+    /// (4 bytes per pair of an element's nodes: 2.9 kB for a 27-node element).
+    positions: Vec<u32>,
+    pos_ptr: Vec<usize>,
     pub(super) pattern: Arc<SymbolicSparseColMat<usize>>,
     pub(super) components: usize,
     pub(super) num_nodes: usize,
@@ -130,6 +136,24 @@ impl Assembler {
         // SAFETY: columns are sorted and unique (sorted unique neighbours, contiguous
         // components), col_ptr is non-decreasing and ends at row_idx.len(), rows < n.
         let pattern = unsafe { SymbolicSparseColMat::new_unchecked(n, n, col_ptr, None, row_idx) };
+        assert!(
+            u32::try_from(pattern.row_idx().len()).is_ok(),
+            "{} matrix entries: more than the scatter's 32-bit positions hold",
+            pattern.row_idx().len()
+        );
+        let mut positions = Vec::new();
+        let mut pos_ptr = Vec::with_capacity(elements.len() + 1);
+        pos_ptr.push(0);
+        for el in &elements {
+            element_nodes(mp, el, &mut buf);
+            for &gb in &buf {
+                for &ga in &buf {
+                    let pos = block_position(&nbr_ptr, &nbr, pattern.col_ptr(), nc, ga, gb);
+                    positions.push(pos as u32);
+                }
+            }
+            pos_ptr.push(positions.len());
+        }
         // Blocks: runs of consecutive elements of one patch and one w-layer spanning up to
         // BLOCK_ROWS rows of v (u fastest inside), kept whole so each thread walks neighbouring
         // elements in serial order (cache reuse). Greedy colouring of the blocks: lowest colour
@@ -196,6 +220,8 @@ impl Assembler {
             colors,
             nbr_ptr,
             nbr,
+            positions,
+            pos_ptr,
             pattern: Arc::new(pattern),
             components,
             num_nodes: nn,
@@ -356,11 +382,14 @@ impl Assembler {
     /// Position in the value array of the block (row node `r`, column node `c`), component 0, 0:
     /// entry (r·n_c + i, c·n_c + j) is at this + (c-column j offset) + i.
     fn position(&self, r: usize, c: usize) -> usize {
-        let nbrs = &self.nbr[self.nbr_ptr[c]..self.nbr_ptr[c + 1]];
-        let k = nbrs
-            .binary_search(&r)
-            .expect("pattern covers every element pair");
-        self.pattern.col_ptr()[c * self.components] + k * self.components
+        block_position(
+            &self.nbr_ptr,
+            &self.nbr,
+            self.pattern.col_ptr(),
+            self.components,
+            r,
+            c,
+        )
     }
 
     /// Assembles `kernel` over the elements of `mp` (the same numbering as at construction;
@@ -417,9 +446,9 @@ impl Assembler {
         match mode {
             Mode::Serial => {
                 let mut local = new_local();
-                for (i, el) in self.elements.iter().enumerate() {
+                for i in 0..self.elements.len() {
                     // SAFETY: one thread.
-                    unsafe { self.one(mp, kernel, el, kept_of(i), &mut local, shared, want)? };
+                    unsafe { self.one(mp, kernel, i, kept_of(i), &mut local, shared, want)? };
                 }
             }
             Mode::Parallel => {
@@ -428,10 +457,9 @@ impl Assembler {
                         .par_iter()
                         .try_for_each_init(new_local, |local, block| {
                             for i in block.clone() {
-                                let el = &self.elements[i];
                                 // SAFETY: blocks of one colour share no dof (see `Shared`).
                                 unsafe {
-                                    self.one(mp, kernel, el, kept_of(i), local, shared, want)?
+                                    self.one(mp, kernel, i, kept_of(i), local, shared, want)?
                                 };
                             }
                             Ok::<(), IgaError>(())
@@ -465,8 +493,13 @@ impl Assembler {
                 "matrix of another pattern"
             );
             assert_eq!(ke.len(), n * n, "element matrix size");
+            let pos: Vec<u32> = nodes
+                .iter()
+                .flat_map(|&gb| nodes.iter().map(move |&ga| (ga, gb)))
+                .map(|(ga, gb)| self.position(ga, gb) as u32)
+                .collect();
             // SAFETY: `m` is borrowed exclusively and has this pattern.
-            unsafe { self.scatter_matrix(m.values.as_mut_ptr(), nodes, ke) };
+            unsafe { self.scatter_matrix(m.values.as_mut_ptr(), nodes, ke, &pos) };
         }
         if let Some(v) = vector {
             assert_eq!(fe.len(), n, "element vector size");
@@ -476,18 +509,21 @@ impl Assembler {
         }
     }
 
-    /// Adds `ke` (row-major over the dofs of `nodes`) into the value array at `dst`.
+    /// Adds `ke` (row-major over the dofs of `nodes`) into the value array at `dst`, block
+    /// (a, b) at `pos[b · nodes.len() + a]`.
     ///
     /// # Safety
     /// `dst` points to the values of a matrix of this pattern that no other thread writes at
-    /// these nodes' entries meanwhile; every pair of `nodes` shares an element.
-    unsafe fn scatter_matrix(&self, dst: *mut f64, nodes: &[usize], ke: &[f64]) {
+    /// these nodes' entries meanwhile; `pos` holds [`Self::position`] of every pair of `nodes`.
+    unsafe fn scatter_matrix(&self, dst: *mut f64, nodes: &[usize], ke: &[f64], pos: &[u32]) {
         let nc = self.components;
-        let n = nodes.len() * nc;
+        let nl = nodes.len();
+        let n = nl * nc;
+        assert_eq!(pos.len(), nl * nl, "a position per pair of nodes");
         let cp = self.pattern.col_ptr();
         for (b, &gb) in nodes.iter().enumerate() {
-            for (a, &ga) in nodes.iter().enumerate() {
-                let pos = self.position(ga, gb);
+            for a in 0..nl {
+                let pos = pos[b * nl + a] as usize;
                 for cb in 0..nc {
                     let col_len = cp[gb * nc + cb] - cp[gb * nc];
                     for ca in 0..nc {
@@ -515,7 +551,7 @@ impl Assembler {
         }
     }
 
-    /// Evaluates (or takes the kept evaluation `kept`), integrates and scatters one element.
+    /// Evaluates (or takes the kept evaluation `kept`), integrates and scatters element `e`.
     ///
     /// # Safety
     /// No other thread may write the entries of this element's dofs meanwhile.
@@ -524,12 +560,13 @@ impl Assembler {
         &self,
         mp: &Multipatch,
         kernel: &impl Kernel,
-        el: &Element,
+        e: usize,
         kept: Option<&ElementEval>,
         local: &mut Local,
         shared: Shared,
         want: (bool, bool),
     ) -> Result<(), IgaError> {
+        let el = &self.elements[e];
         let nc = self.components;
         let Local { ev: own, ke, fe } = local;
         let ev: &ElementEval = match kept {
@@ -561,8 +598,9 @@ impl Assembler {
         );
         let nodes = ev.nodes();
         if want.0 {
-            // SAFETY: exclusive per the caller.
-            unsafe { self.scatter_matrix(shared.matrix, nodes, ke) };
+            let pos = &self.positions[self.pos_ptr[e]..self.pos_ptr[e + 1]];
+            // SAFETY: exclusive per the caller; `pos` is element e's map.
+            unsafe { self.scatter_matrix(shared.matrix, nodes, ke, pos) };
         }
         if want.1 {
             // SAFETY: as above.
@@ -570,6 +608,23 @@ impl Assembler {
         }
         Ok(())
     }
+}
+
+/// Position in the value array of the block (row node `r`, column node `c`), component 0, 0,
+/// of the pattern with node neighbours `nbr` (sorted, at `nbr_ptr`), column pointers
+/// `col_ptr` and `nc` components: a binary search in `c`'s neighbours.
+fn block_position(
+    nbr_ptr: &[usize],
+    nbr: &[usize],
+    col_ptr: &[usize],
+    nc: usize,
+    r: usize,
+    c: usize,
+) -> usize {
+    let k = nbr[nbr_ptr[c]..nbr_ptr[c + 1]]
+        .binary_search(&r)
+        .expect("pattern covers every element pair");
+    col_ptr[c * nc] + k * nc
 }
 
 pub(super) struct Local {
