@@ -91,6 +91,27 @@ pub fn median_last(v: &[f64], n: usize) -> f64 {
     }
 }
 
+/// The range of the last `n` values of a series over the absolute value of their median
+/// ([`median_last`]): 0 for a steady run's (NaN for an empty series, infinite for a median
+/// of 0 with a range).
+pub fn spread_last(v: &[f64], n: usize) -> f64 {
+    let tail = &v[v.len().saturating_sub(n)..];
+    let (lo, hi) = tail
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+    if tail.is_empty() {
+        return f64::NAN;
+    }
+    let range = hi - lo;
+    if range == 0.0 {
+        0.0
+    } else {
+        range / median_last(v, n).abs()
+    }
+}
+
 fn flow() -> String {
     "fluid.outlet_flow_rate".into()
 }
@@ -410,6 +431,9 @@ mod tests {
         assert_eq!(median_last(&v, 4), 2.5);
         assert_eq!(median_last(&v, 10), 3.0);
         assert!(median_last(&[], 3).is_nan());
+        assert_eq!(spread_last(&v, 3), 99.0 / 2.0);
+        assert_eq!(spread_last(&[4.0; 5], 3), 0.0);
+        assert!(spread_last(&[], 3).is_nan());
     }
 
     /// A synthetic cycle with known figures: Q = 400 sin(π t/0.3) mL/s over 0–0.3 s, then

@@ -731,6 +731,12 @@ fn study_cmd(
         for (id, status) in &failed {
             eprintln!("valsalva study: design {id} {status}");
         }
+        for row in study::results::rows(s, out) {
+            let u = study::unsteady(&row.result);
+            if !u.is_empty() {
+                eprintln!("valsalva study: design {}{u}", row.result.id);
+            }
+        }
         print_trends(s, out);
         if todo == 0 && failed.is_empty() {
             if s.search.is_some() {

@@ -15,6 +15,7 @@
 //! opening = "../immersed/opening-valve-m0.toml"   # inlet 120 mmHg: EOA
 //! average = 10               # the figures are medians over the last `average` steps
 //! # steps = 30               # both runs' steps (default: the cases')
+//! # closing_steps = 60       # the closing run's (default: `steps`), likewise `opening_steps`
 //!
 //! # [cycle]
 //! # case = "../valve/demo.toml"   # the valve over a cardiac cycle: summary.json's `cycle`
@@ -41,7 +42,9 @@
 //!   systole, the largest CA over diastole, opening and closing times, volumes);
 //! - both: the leaflet metrics of the geometry (area, free-edge length, height, belly depth,
 //!   the largest |Gaussian curvature|: how far the leaflet is from developable, a measure of
-//!   how hard it is to cut from a flat sheet), the status and the wall time.
+//!   how hard it is to cut from a flat sheet), the status and the wall time; quasi-steady,
+//!   the spread of EOA and CA over their last steps (range over median: a run that had not
+//!   settled is reported, [`unsteady`]).
 //!
 //! **Executors.** Every design is one process, `valsalva study STUDY --out DIR --design N`
 //! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
@@ -118,6 +121,10 @@ pub struct QuasiSteadySpec {
     pub average: usize,
     /// Steps of both runs (default: the cases').
     pub steps: Option<u64>,
+    /// Steps of the closing run (default: `steps`).
+    pub closing_steps: Option<u64>,
+    /// Steps of the opening run (default: `steps`).
+    pub opening_steps: Option<u64>,
 }
 
 fn default_average() -> usize {
@@ -257,11 +264,19 @@ impl Study {
                 let runs = vec![
                     (
                         "closing".to_owned(),
-                        load("quasi_steady.closing", &q.closing, q.steps)?,
+                        load(
+                            "quasi_steady.closing",
+                            &q.closing,
+                            q.closing_steps.or(q.steps),
+                        )?,
                     ),
                     (
                         "opening".to_owned(),
-                        load("quasi_steady.opening", &q.opening, q.steps)?,
+                        load(
+                            "quasi_steady.opening",
+                            &q.opening,
+                            q.opening_steps.or(q.steps),
+                        )?,
                     ),
                 ];
                 for (name, c) in &runs {
@@ -467,14 +482,17 @@ fn figures(
     };
     let n = study.average;
     let median = crate::cycle::median_last;
+    let spread = crate::cycle::spread_last;
     match name {
         "closing" => {
             r.ca = Some(median(get("valve.ca")?, n));
+            r.ca_spread = Some(spread(get("valve.ca")?, n));
             r.ca_pairs = Some(median(get("valve.ca_pairs")?, n));
             r.regurgitant_flow = Some(-median(get("fluid.outlet_flow_rate")?, n));
         }
         "opening" => {
             r.eoa = Some(median(get("fluid.gorlin_eoa")?, n));
+            r.eoa_spread = Some(spread(get("fluid.gorlin_eoa")?, n));
             r.forward_flow = Some(median(get("fluid.outlet_flow_rate")?, n));
         }
         _ => {
@@ -609,7 +627,8 @@ pub fn run(
                     }
                     .write(&study.design_dir(out, &d))?;
                 }
-                eprintln!("valsalva study: design {}: {status}", d.id);
+                let unsteady = r.as_ref().map_or_else(String::new, unsteady);
+                eprintln!("valsalva study: design {}: {status}{unsteady}", d.id);
                 results::write_table(study, out)?;
             } else {
                 k += 1;
@@ -620,6 +639,27 @@ pub fn run(
     info.failed = study.failed(out);
     results::write_table(study, out)?;
     Ok(info)
+}
+
+/// The relative spread of a figure over its last steps above which the run is reported as
+/// not steady.
+pub const UNSTEADY: f64 = 0.1;
+
+/// "; not steady: …" naming each figure of `r` whose spread over its last steps exceeds
+/// [`UNSTEADY`], or nothing.
+pub fn unsteady(r: &DesignResult) -> String {
+    let moving: Vec<String> = [("EOA", r.eoa_spread), ("CA", r.ca_spread)]
+        .into_iter()
+        .filter_map(|(name, s)| {
+            s.filter(|s| s.is_nan() || *s > UNSTEADY)
+                .map(|s| format!("{name} moves by {:.0} % over the last steps", 100.0 * s))
+        })
+        .collect();
+    if moving.is_empty() {
+        String::new()
+    } else {
+        format!("; not steady: {}", moving.join(", "))
+    }
 }
 
 /// Starts `exe study FILE --out OUT --design N [--bin-dir DIR]` for design `d`, killed if

@@ -60,6 +60,13 @@ pub struct DesignResult {
     pub max_gaussian_curvature: Option<f64>,
     /// Wall time of the evaluation, s.
     pub wall_time: f64,
+    /// Quasi-steady: the range of the EOA over the steps its median is taken of, over the
+    /// median: how far the opening run was from steady (0 when it is).
+    #[serde(default)]
+    pub eoa_spread: Option<f64>,
+    /// Quasi-steady: the same of the CA over the closing run's last steps.
+    #[serde(default)]
+    pub ca_spread: Option<f64>,
 }
 
 impl DesignResult {
@@ -172,7 +179,7 @@ pub fn rows(study: &Study, out: &Path) -> Vec<Row> {
 }
 
 /// The CSV header.
-const HEADER: [&str; 22] = [
+const HEADER: [&str; 24] = [
     "design",
     "x1",
     "x2",
@@ -194,6 +201,8 @@ const HEADER: [&str; 22] = [
     "belly_depth",
     "max_gaussian_curvature",
     "wall_time",
+    "eoa_spread",
+    "ca_spread",
     "units",
 ];
 
@@ -239,6 +248,8 @@ pub fn write_table(study: &Study, out: &Path) -> Result<(), CouplerError> {
             opt(r.belly_depth),
             opt(r.max_gaussian_curvature),
             format!("{:.1}", r.wall_time),
+            opt(r.eoa_spread),
+            opt(r.ca_spread),
             if k == 0 {
                 "cm, cm², mL/s, s, mL, 1/cm²".into()
             } else {

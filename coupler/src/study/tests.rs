@@ -202,6 +202,14 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     );
     assert!((mean10 - 3.27134).abs() < 1e-12);
     assert_eq!(r(0).regurgitant_flow, Some(20.0));
+    // Its spreads: the CA steady, the EOA's range (4.5884 − 1.9771) over its median.
+    assert_eq!(r(0).ca_spread, Some(0.0));
+    assert!((r(0).eoa_spread.unwrap() - 2.6113 / 3.26815).abs() < 1e-12);
+    assert_eq!(
+        unsteady(&r(0)),
+        "; not steady: EOA moves by 80 % over the last steps"
+    );
+    assert_eq!(unsteady(&r(1)), "");
     assert_eq!(r(1).eoa, Some(mean10));
     // Read again, nothing changes.
     assert_eq!(refresh_figures(&s, &out).unwrap(), 0);
