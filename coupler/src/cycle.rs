@@ -91,20 +91,18 @@ pub fn median_last(v: &[f64], n: usize) -> f64 {
     }
 }
 
-/// The range of the last `n` values of a series over the absolute value of their median
-/// ([`median_last`]): 0 for a steady run's (NaN for an empty series, infinite for a median
-/// of 0 with a range).
+/// The spread of the last `n` values of a series: the range of their middle half (sorted,
+/// from the ⌊n/4⌋-th to the (n − 1 − ⌊n/4⌋)-th), over the absolute value of their median
+/// ([`median_last`]). 0 for a steady run's; a run still moving (a valve still closing) has a
+/// large one, a spike at one step does not count (NaN for an empty series).
 pub fn spread_last(v: &[f64], n: usize) -> f64 {
-    let tail = &v[v.len().saturating_sub(n)..];
-    let (lo, hi) = tail
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-            (l.min(x), h.max(x))
-        });
+    let mut tail = v[v.len().saturating_sub(n)..].to_vec();
     if tail.is_empty() {
         return f64::NAN;
     }
-    let range = hi - lo;
+    tail.sort_by(f64::total_cmp);
+    let q = tail.len() / 4;
+    let range = tail[tail.len() - 1 - q] - tail[q];
     if range == 0.0 {
         0.0
     } else {
@@ -431,7 +429,9 @@ mod tests {
         assert_eq!(median_last(&v, 4), 2.5);
         assert_eq!(median_last(&v, 10), 3.0);
         assert!(median_last(&[], 3).is_nan());
+        // The last 3 sorted: 1 2 100 (no quarter dropped); the last 4: 1 2 3 100 → 2..3.
         assert_eq!(spread_last(&v, 3), 99.0 / 2.0);
+        assert_eq!(spread_last(&v, 4), 1.0 / 2.5);
         assert_eq!(spread_last(&[4.0; 5], 3), 0.0);
         assert!(spread_last(&[], 3).is_nan());
     }

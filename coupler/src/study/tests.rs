@@ -202,14 +202,23 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     );
     assert!((mean10 - 3.27134).abs() < 1e-12);
     assert_eq!(r(0).regurgitant_flow, Some(20.0));
-    // Its spreads: the CA steady, the EOA's range (4.5884 − 1.9771) over its median.
+    // Its spreads: the CA steady; the EOA's middle half, 3.2339..3.3296 over its median, the
+    // spikes left out: steady.
     assert_eq!(r(0).ca_spread, Some(0.0));
-    assert!((r(0).eoa_spread.unwrap() - 2.6113 / 3.26815).abs() < 1e-12);
+    assert!((r(0).eoa_spread.unwrap() - 0.0957 / 3.26815).abs() < 1e-12);
+    assert_eq!(unsteady(&r(0)), "");
+    // A closing run's CA still rising (design (0.05, 0.1, 0.5)'s last ten steps at 30 steps).
+    let closing = [1.56, 2.51, 2.86, 3.20, 3.75, 3.97, 3.99, 3.96, 3.80, 3.75];
+    let rising = DesignResult {
+        ca_spread: Some(crate::cycle::spread_last(&closing, 10)),
+        ..r(0)
+    };
+    // Sorted 1.56 2.51 | 2.86 3.20 3.75 3.75 3.80 3.96 | 3.97 3.99: 2.86..3.96 over 3.75.
+    assert!((rising.ca_spread.unwrap() - 1.10 / 3.75).abs() < 1e-12);
     assert_eq!(
-        unsteady(&r(0)),
-        "; not steady: EOA moves by 80 % over the last steps"
+        unsteady(&rising),
+        "; not steady: CA moves by 29 % over the last steps"
     );
-    assert_eq!(unsteady(&r(1)), "");
     assert_eq!(r(1).eoa, Some(mean10));
     // Read again, nothing changes.
     assert_eq!(refresh_figures(&s, &out).unwrap(), 0);
