@@ -12,7 +12,8 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// The shipped study: 36 designs, the closing and opening runs of the M0 cases with the
-/// study's coarser lumen merged into their `[design]` (the rest of it kept).
+/// study's coarser lumen merged into their `[design]` (the rest of it kept), the closing run
+/// for 60 steps, both checkpointed.
 #[test]
 fn the_shipped_paper_study_is_36_designs_on_the_coarse_pair() {
     let s = Study::load(&cases().join("study/paper-36.toml")).unwrap();
@@ -21,11 +22,14 @@ fn the_shipped_paper_study_is_36_designs_on_the_coarse_pair() {
     assert_eq!(s.average, 10);
     let names: Vec<&str> = s.runs.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(names, ["closing", "opening"]);
-    for (_, c) in &s.runs {
+    for (name, c) in &s.runs {
         let d = c.design.as_ref().unwrap();
         assert_eq!((d.volume.radial, d.volume.axial), (3, 22));
         assert_eq!((d.volume.around, d.leaflet_elements), (4, [6, 8]));
-        assert_eq!(c.time.n_steps(), 30);
+        // The closing run past its case's 30 steps, until the closed valve has settled.
+        let steps = if name == "closing" { 60 } else { 30 };
+        assert_eq!(c.time.n_steps(), steps, "{name}");
+        assert_eq!(c.output.checkpoint_every, 10, "{name}");
     }
 }
 
