@@ -78,17 +78,7 @@ pub struct CycleSpec {
 /// jet, so one step's pressure fluctuation can halve or double it (the paper's design
 /// (0.05, 0.1, 0.5): 1.98 cm² at one step of a run otherwise at 3.1–3.3 cm²).
 pub fn median_last(v: &[f64], n: usize) -> f64 {
-    let mut tail = v[v.len().saturating_sub(n)..].to_vec();
-    if tail.is_empty() {
-        return f64::NAN;
-    }
-    tail.sort_by(f64::total_cmp);
-    let m = tail.len() / 2;
-    if tail.len() % 2 == 1 {
-        tail[m]
-    } else {
-        0.5 * (tail[m - 1] + tail[m])
-    }
+    median_of_sorted(&sorted_last(v, n))
 }
 
 /// The spread of the last `n` values of a series: the range of their middle half (sorted,
@@ -96,17 +86,33 @@ pub fn median_last(v: &[f64], n: usize) -> f64 {
 /// ([`median_last`]). 0 for a steady run's; a run still moving (a valve still closing) has a
 /// large one, a spike at one step does not count (NaN for an empty series).
 pub fn spread_last(v: &[f64], n: usize) -> f64 {
-    let mut tail = v[v.len().saturating_sub(n)..].to_vec();
+    let tail = sorted_last(v, n);
     if tail.is_empty() {
         return f64::NAN;
     }
-    tail.sort_by(f64::total_cmp);
     let q = tail.len() / 4;
     let range = tail[tail.len() - 1 - q] - tail[q];
     if range == 0.0 {
         0.0
     } else {
-        range / median_last(v, n).abs()
+        range / median_of_sorted(&tail).abs()
+    }
+}
+
+/// The last `n` values of `v`, sorted.
+fn sorted_last(v: &[f64], n: usize) -> Vec<f64> {
+    let mut tail = v[v.len().saturating_sub(n)..].to_vec();
+    tail.sort_by(f64::total_cmp);
+    tail
+}
+
+/// The median of sorted values (NaN for none).
+fn median_of_sorted(s: &[f64]) -> f64 {
+    let m = s.len() / 2;
+    match s.len() {
+        0 => f64::NAN,
+        l if l % 2 == 1 => s[m],
+        _ => 0.5 * (s[m - 1] + s[m]),
     }
 }
 
