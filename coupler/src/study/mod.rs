@@ -50,7 +50,8 @@
 //! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
 //! A study is resumable: a design with a `result.json` is done and skipped (a failed one is
 //! run again with `--retry-failed`), its figures read again off its runs' `summary.json`
-//! ([`refresh_figures`]); a design whose process was stopped resumes its runs from
+//! ([`refresh_figures`]), unless one of its runs has fewer steps than the study now asks
+//! ([`Study::short_run`]: that run goes on from its last checkpoint); a design whose process was stopped resumes its runs from
 //! their checkpoints, if the base cases write them. Stopping the study (SIGINT/SIGTERM) stops
 //! its designs; if it is killed outright, its designs are killed with it (their results so far
 //! stay).
@@ -349,10 +350,26 @@ impl Study {
         self.designs
             .iter()
             .filter(|d| {
-                !DesignResult::read(&self.design_dir(out, d)).is_some_and(|r| r.done(retry_failed))
+                !DesignResult::read(&self.design_dir(out, d))
+                    .is_some_and(|r| r.done(retry_failed) && self.short_run(out, d).is_none())
             })
             .cloned()
             .collect()
+    }
+
+    /// The first run of design `d` in `out` that stopped short of the steps this study asks
+    /// of it (the study asks more than when it ran), as "`name` run: K of N steps": the
+    /// design is not done, and its run goes on from its last checkpoint if it has one (a
+    /// checkpoint does not hold the step count), or runs again.
+    pub fn short_run(&self, out: &Path, d: &DesignPoint) -> Option<String> {
+        let dir = self.design_dir(out, d);
+        self.runs.iter().find_map(|(name, case)| {
+            let text = std::fs::read_to_string(dir.join(name).join("summary.json")).ok()?;
+            let sum: crate::output::Summary = serde_json::from_str(&text).ok()?;
+            let asked = case.time.n_steps();
+            (sum.status == "ok" && sum.steps < asked)
+                .then(|| format!("`{name}` run: {} of {asked} steps", sum.steps))
+        })
     }
 
     /// The designs that failed in `out`, with their status.
@@ -571,6 +588,11 @@ pub fn run(
     let mut info = StudyInfoOut::default();
     let todo = study.todo(out, retry_failed);
     info.skipped = study.designs.len() - todo.len();
+    for d in &todo {
+        if let Some(short) = study.short_run(out, d) {
+            eprintln!("valsalva study: design {} is run again: its {short}", d.id);
+        }
+    }
     let changed = refresh_figures(study, out)?;
     if changed > 0 {
         eprintln!("valsalva study: {changed} done designs' figures read again off their runs");

@@ -226,6 +226,28 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     assert_eq!(r(1).eoa, Some(mean10));
     // Read again, nothing changes.
     assert_eq!(refresh_figures(&s, &out).unwrap(), 0);
+    // Design 0 is done: its runs have the steps the study asks (the closing run 60, the
+    // opening 30; their summaries say 12 but are "ok" only once they ran them all).
+    let mark = |name: &str, steps: u64| {
+        let dir = s.design_dir(&out, &s.designs[0]).join(name);
+        let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        let mut sum: crate::output::Summary = serde_json::from_str(&text).unwrap();
+        sum.status = "ok".into();
+        sum.steps = steps;
+        sum.write(&dir).unwrap();
+    };
+    mark("closing", 60);
+    mark("opening", 30);
+    let todo = |s: &Study| s.todo(&out, false).iter().map(|d| d.id).collect::<Vec<_>>();
+    assert!(!todo(&s).contains(&0));
+    // A closing run of 30 steps where the study asks 60 (the study was changed since): the
+    // design is to do again.
+    mark("closing", 30);
+    assert!(todo(&s).contains(&0));
+    assert_eq!(
+        s.short_run(&out, &s.designs[0]).unwrap(),
+        "`closing` run: 30 of 60 steps"
+    );
     std::fs::remove_dir_all(&out).unwrap();
 }
 
