@@ -261,13 +261,20 @@ pub fn lines(r: &TrendReport) -> Vec<String> {
             Sign::Up => "up",
             Sign::Down => "down",
         };
+        // (ρ is NaN where the designs evaluated so far share one value of the parameter.)
+        let status = if t.rho.is_nan() {
+            format!("undetermined, one value of {} among them", t.parameter)
+        } else if t.holds {
+            "holds".into()
+        } else {
+            "FAILS".into()
+        };
         out.push(format!(
-            "{} with {}: expected {sign}, Spearman ρ = {:+.2} over {} designs: {}; {} of {} neighbouring pairs against{}",
+            "{} with {}: expected {sign}, Spearman ρ = {:+.2} over {} designs: {status}; {} of {} neighbouring pairs against{}",
             t.figure.to_uppercase(),
             t.parameter,
             t.rho,
             r.designs,
-            if t.holds { "holds" } else { "FAILS" },
             t.against.len(),
             t.pairs,
             if t.against.is_empty() {
@@ -300,7 +307,13 @@ pub fn lines(r: &TrendReport) -> Vec<String> {
                 .collect::<Vec<_>>()
                 .join("; "),
             b.best_of,
-            if b.holds { "holds" } else { "FAILS" }
+            if b.holds {
+                "holds"
+            } else if b.designs.iter().any(|(_, e, _)| e.is_none()) {
+                "FAILS so far (not all of them evaluated)"
+            } else {
+                "FAILS"
+            }
         ));
     }
     out
@@ -380,6 +393,21 @@ mod tests {
             lines(&r)
                 .iter()
                 .any(|l| l.contains("FAILS") && l.starts_with("CA with x1"))
+        );
+        // The first two designs alone (x1 = 0.05, x2 = 0.1): x1 and x2 undetermined, not
+        // failed; the best-EOA design (0.05, 0.3, 0.5) not yet evaluated.
+        let r = check(&spec, &rows[..2], &designs);
+        let l = lines(&r);
+        assert!(l[0].starts_with("EOA with x1") && l[0].contains("undetermined, one value of x1"));
+        assert!(
+            l[2].starts_with("EOA with x3") && l[2].contains(": holds;"),
+            "{}",
+            l[2]
+        );
+        assert!(
+            l[6].ends_with("FAILS so far (not all of them evaluated)"),
+            "{}",
+            l[6]
         );
     }
 }
