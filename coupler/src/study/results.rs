@@ -60,8 +60,9 @@ pub struct DesignResult {
     pub max_gaussian_curvature: Option<f64>,
     /// Wall time of the evaluation, s.
     pub wall_time: f64,
-    /// Quasi-steady: the range of the EOA over the steps its median is taken of, over the
-    /// median: how far the opening run was from steady (0 when it is).
+    /// Quasi-steady: the spread of the EOA over the steps its median is taken of
+    /// ([`crate::cycle::spread_last`]: the range of their middle half over the median): how
+    /// far the opening run was from steady (0 when it is).
     #[serde(default)]
     pub eoa_spread: Option<f64>,
     /// Quasi-steady: the same of the CA over the closing run's last steps.
