@@ -43,8 +43,8 @@
 //! - both: the leaflet metrics of the geometry (area, free-edge length, height, belly depth,
 //!   the largest |Gaussian curvature|: how far the leaflet is from developable, a measure of
 //!   how hard it is to cut from a flat sheet), the status and the wall time; quasi-steady,
-//!   the spread of EOA and CA over their last steps (the range of their middle half over the median: a run that had not
-//!   settled is reported, [`unsteady`]).
+//!   the spread of EOA and CA over their last steps (the range of their middle half over the
+//!   median: a run that had not settled is reported, [`unsteady`]).
 //!
 //! **Executors.** Every design is one process, `valsalva study STUDY --out DIR --design N`
 //! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
