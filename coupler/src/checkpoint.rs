@@ -116,8 +116,16 @@ pub const ITERATION_CAPS: [&str; 4] = [
     "max_gmres",
 ];
 
+/// The policy at the coupling's pass cap (`coupling.on_max_iterations`: fail, or accept the
+/// window): a resumed run may change it too. Every iterate is the same until a window reaches
+/// the cap; a run that failed there stopped, so its checkpoints are all before it, and a run
+/// that accepted windows keeps them (listed in `unconverged`) and is held to the new policy
+/// from its checkpoint on.
+pub const CAP_POLICY: &str = "on_max_iterations";
+
 /// The first entry where `a` and `b` differ (a dotted path, arrays indexed), with both values;
-/// an iteration cap ([`ITERATION_CAPS`]) that differs is not one, but is listed in `caps`.
+/// an iteration cap ([`ITERATION_CAPS`]) or the policy at the cap ([`CAP_POLICY`]) that differs
+/// is not one, but is listed in `caps`.
 fn first_difference(
     path: &str,
     a: &toml::Value,
@@ -140,6 +148,12 @@ fn first_difference(
                     && u.is_none_or(V::is_integer)
                     && w.is_none_or(V::is_integer)
                 {
+                    if u != w {
+                        caps.push(format!("`{p}` {} → {}", show(u), show(w)));
+                    }
+                    return None;
+                }
+                if k == CAP_POLICY && u.is_none_or(V::is_str) && w.is_none_or(V::is_str) {
                     if u != w {
                         caps.push(format!("`{p}` {} → {}", show(u), show(w)));
                     }
@@ -199,8 +213,9 @@ impl Checkpoint {
     }
 
     /// Refuses a checkpoint of another case or another program version, naming the
-    /// difference (the first entry of the case that differs). Returns the iteration caps
-    /// that the case changes ([`ITERATION_CAPS`]: allowed), each as "`path` old → new".
+    /// difference (the first entry of the case that differs). Returns the iteration caps and
+    /// the policy at the cap that the case changes ([`ITERATION_CAPS`], [`CAP_POLICY`]:
+    /// allowed), each as "`path` old → new".
     ///
     /// # Errors
     /// [`CouplerError::Checkpoint`].
@@ -457,8 +472,8 @@ mod tests {
     }
 
     /// A run stopped by an iteration cap may be resumed with a larger one (its iterates are
-    /// the same until the old cap); a tolerance, or a cap given as another type, is another
-    /// case.
+    /// the same until the old cap), or with the other policy at the coupling's cap; a
+    /// tolerance, or a cap given as another type, is another case.
     #[test]
     fn a_resumed_run_may_change_iteration_caps_and_nothing_else() {
         let c = Checkpoint::take(&case(), 3, 0.03, 0.0, &[], &Summary::default(), 3);
@@ -468,8 +483,14 @@ mod tests {
         raised.participant[0]
             .params
             .insert("max_newton_iterations".into(), toml::Value::Integer(60));
+        raised.coupling.on_max_iterations = crate::case::OnMax::Continue;
         let caps = c.check_against(&raised).unwrap();
-        assert_eq!(caps.len(), 2, "{caps:?}");
+        assert_eq!(caps.len(), 3, "{caps:?}");
+        assert!(
+            caps.iter()
+                .any(|s| s.contains("`coupling.on_max_iterations` \"fail\" → \"continue\"")),
+            "{caps:?}"
+        );
         assert!(
             caps.iter().any(|s| s.contains("`coupling.max_iterations`")),
             "{caps:?}"

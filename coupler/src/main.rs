@@ -732,7 +732,7 @@ fn study_cmd(
             eprintln!("valsalva study: design {id} {status}");
         }
         for row in study::results::rows(s, out) {
-            let u = study::unsteady(&row.result);
+            let u = study::caveats(&row.result);
             if !u.is_empty() {
                 eprintln!("valsalva study: design {}{u}", row.result.id);
             }

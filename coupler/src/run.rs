@@ -284,7 +284,8 @@ pub fn results_collection(out: &Path) -> Result<Option<PathBuf>, iga::IgaError> 
 const RESULTS_STEM: &str = "results";
 
 /// The last complete checkpoint in `out` and its directory, checked against `case` (which
-/// may change iteration caps only: [`crate::checkpoint::ITERATION_CAPS`]).
+/// may change iteration caps and the policy at the coupling's cap only:
+/// [`crate::checkpoint::ITERATION_CAPS`], [`crate::checkpoint::CAP_POLICY`]).
 ///
 /// # Errors
 /// [`CouplerError::Checkpoint`]: none there, or of another case or version (the difference

@@ -44,7 +44,8 @@
 //!   the largest |Gaussian curvature|: how far the leaflet is from developable, a measure of
 //!   how hard it is to cut from a flat sheet), the status and the wall time; quasi-steady,
 //!   the spread of EOA and CA over their last steps (the range of their middle half over the
-//!   median: a run that had not settled is reported, [`unsteady`]).
+//!   median: a run that had not settled is reported, [`caveats`]), and the count of coupling
+//!   windows its runs accepted at the pass cap (reported too).
 //!
 //! **Executors.** Every design is one process, `valsalva study STUDY --out DIR --design N`
 //! (what a Slurm array task runs); the local executor starts `jobs` of them at once and waits.
@@ -497,6 +498,7 @@ fn figures(
             .map(Vec::as_slice)
             .ok_or_else(|| format!("{name} run: no series `{k}`"))
     };
+    r.unconverged = Some(r.unconverged.unwrap_or(0) + sum.unconverged_steps);
     let n = study.average;
     let median = crate::cycle::median_last;
     let spread = crate::cycle::spread_last;
@@ -543,7 +545,10 @@ pub fn refresh_figures(study: &Study, out: &Path) -> Result<usize, CouplerError>
         if old.status != "ok" {
             continue;
         }
-        let mut r = old.clone();
+        let mut r = DesignResult {
+            unconverged: None,
+            ..old.clone()
+        };
         let fresh = study.runs.iter().all(|(name, _)| {
             std::fs::read_to_string(dir.join(name).join("summary.json"))
                 .ok()
@@ -649,8 +654,8 @@ pub fn run(
                     }
                     .write(&study.design_dir(out, &d))?;
                 }
-                let unsteady = r.as_ref().map_or_else(String::new, unsteady);
-                eprintln!("valsalva study: design {}: {status}{unsteady}", d.id);
+                let caveats = r.as_ref().map_or_else(String::new, caveats);
+                eprintln!("valsalva study: design {}: {status}{caveats}", d.id);
                 results::write_table(study, out)?;
             } else {
                 k += 1;
@@ -666,6 +671,20 @@ pub fn run(
 /// The relative spread of a figure over its last steps above which the run is reported as
 /// not steady.
 pub const UNSTEADY: f64 = 0.1;
+
+/// What to say of `r`'s figures beside its status: "; not steady: …" naming each figure
+/// whose spread over its last steps exceeds [`UNSTEADY`], and "; N coupling windows accepted
+/// at the pass cap" when its runs accepted any; or nothing.
+pub fn caveats(r: &DesignResult) -> String {
+    let mut s = unsteady(r);
+    if let Some(n) = r.unconverged.filter(|&n| n > 0) {
+        let windows = if n == 1 { "window" } else { "windows" };
+        s.push_str(&format!(
+            "; {n} coupling {windows} accepted at the pass cap"
+        ));
+    }
+    s
+}
 
 /// "; not steady: …" naming each figure of `r` whose spread over its last steps exceeds
 /// [`UNSTEADY`], or nothing.

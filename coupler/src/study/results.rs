@@ -68,6 +68,10 @@ pub struct DesignResult {
     /// Quasi-steady: the same of the CA over the closing run's last steps.
     #[serde(default)]
     pub ca_spread: Option<f64>,
+    /// The coupling windows accepted at the pass cap over the design's runs (their
+    /// summaries' `unconverged_steps`; a case with `on_max_iterations = "continue"`).
+    #[serde(default)]
+    pub unconverged: Option<u64>,
 }
 
 impl DesignResult {
@@ -180,7 +184,7 @@ pub fn rows(study: &Study, out: &Path) -> Vec<Row> {
 }
 
 /// The CSV header.
-const HEADER: [&str; 24] = [
+const HEADER: [&str; 25] = [
     "design",
     "x1",
     "x2",
@@ -204,6 +208,7 @@ const HEADER: [&str; 24] = [
     "wall_time",
     "eoa_spread",
     "ca_spread",
+    "unconverged",
     "units",
 ];
 
@@ -251,6 +256,7 @@ pub fn write_table(study: &Study, out: &Path) -> Result<(), CouplerError> {
             format!("{:.1}", r.wall_time),
             opt(r.eoa_spread),
             opt(r.ca_spread),
+            r.unconverged.map_or(String::new(), |n| n.to_string()),
             if k == 0 {
                 "cm, cm², mL/s, s, mL, 1/cm²".into()
             } else {

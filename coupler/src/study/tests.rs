@@ -191,6 +191,8 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
             }
             sum.series
                 .insert("fluid.outlet_flow_rate".into(), vec![-20.0; 12]);
+            // Windows accepted at the pass cap: 2 in the closing run, 1 in the opening.
+            sum.unconverged_steps = if name == "closing" { 2 } else { 1 };
             std::fs::create_dir_all(dir.join(name)).unwrap();
             sum.write(&dir.join(name)).unwrap();
         }
@@ -211,6 +213,13 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     assert_eq!(r(0).ca_spread, Some(0.0));
     assert!((r(0).eoa_spread.unwrap() - 0.0957 / 3.26815).abs() < 1e-12);
     assert_eq!(unsteady(&r(0)), "");
+    // The windows accepted at the cap, summed over the two runs (read again below: not
+    // counted twice).
+    assert_eq!(r(0).unconverged, Some(3));
+    assert_eq!(
+        caveats(&r(0)),
+        "; 3 coupling windows accepted at the pass cap"
+    );
     // A closing run's CA still rising (design (0.05, 0.1, 0.5)'s last ten steps at 30 steps).
     let closing = [1.56, 2.51, 2.86, 3.20, 3.75, 3.97, 3.99, 3.96, 3.80, 3.75];
     let rising = DesignResult {
