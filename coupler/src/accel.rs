@@ -15,6 +15,14 @@
 //! - IQN-ILS: columns Vᵢ = rⁱ − rⁱ⁻¹, Wᵢ = x̃ⁱ − x̃ⁱ⁻¹ (newest first, never across windows),
 //!   c = argmin ‖V c + rᵏ‖ (thin QR of the preconditioned V), xᵏ⁺¹ = x̃ᵏ + W c; with no column
 //!   (the very first iteration) constant relaxation with ω₀.
+//!
+//! Reused windows carry the secant pairs of earlier windows into the next one; where the
+//! interface's response changes from window to window (the valve's closure, contact coming
+//! and going) they mislead the least squares: on the demo valve's closure a window that
+//! reused one earlier window's 9 columns ran 30 passes unconverged, one without them
+//! converged in 9. `stalled_after = N` makes a window still unconverged after N iterations
+//! drop the columns of the earlier windows (it goes on with its own) and pass none of its own
+//! on; reuse resumes after the next window that converges within N.
 
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -204,6 +212,12 @@ pub struct IqnIls {
     weights: Vec<f64>,
     sums: Vec<f64>,
     first_window: bool,
+    /// The iteration of the current window (1 at its first update).
+    k: usize,
+    /// [`Params::stalled_after`].
+    stalled_after: Option<usize>,
+    /// Whether the current window passed `stalled_after` iterations.
+    stalled: bool,
 }
 
 impl IqnIls {
@@ -224,6 +238,17 @@ impl IqnIls {
             weights: vec![1.0; n],
             sums: vec![0.0; n],
             first_window: true,
+            k: 0,
+            stalled_after: p.stalled_after,
+            stalled: false,
+        }
+    }
+
+    /// Drops the columns of the earlier windows (the current window's, newest first, stay).
+    fn drop_reused(&mut self) {
+        let own = self.windows[0];
+        while self.v.len() > own {
+            self.remove_column(self.v.len() - 1);
         }
     }
 
@@ -312,6 +337,11 @@ impl IqnIls {
 impl Accelerator for IqnIls {
     fn update(&mut self, x: &mut [f64], xt: &[f64], first_in_window: bool) {
         let r: Vec<f64> = xt.iter().zip(x.iter()).map(|(t, x)| t - x).collect();
+        self.k = if first_in_window { 1 } else { self.k + 1 };
+        if self.stalled_after == Some(self.k) {
+            self.stalled = true;
+            self.drop_reused();
+        }
         let old_vr = self.vr.take();
         let before = self.v.len();
         if !first_in_window {
@@ -462,6 +492,13 @@ impl Accelerator for IqnIls {
         self.vr = None;
         self.push_column(&r, xt);
         self.cap_columns();
+        if std::mem::take(&mut self.stalled) {
+            // A stalled window passes nothing on.
+            while !self.v.is_empty() {
+                self.remove_column(self.v.len() - 1);
+            }
+            self.windows = VecDeque::from([0]);
+        }
         let had_update = self.prev.is_some();
         self.prev = None;
         self.sums.iter_mut().for_each(|s| *s = 0.0);
@@ -507,7 +544,42 @@ mod tests {
             max_used_iterations: 50,
             reused_windows: 0,
             filter: 1e-3,
+            stalled_after: None,
         }
+    }
+
+    /// Windows of the fixed points x ↦ bᵥ + Aᵥ x, each from the last one's solution to a
+    /// relative residual `tol`: the iterations of each and the columns each passes on.
+    fn windows(
+        p: &Params,
+        problems: &[(Vec<Vec<f64>>, Vec<f64>)],
+        tol: f64,
+    ) -> Vec<(usize, usize)> {
+        let n = problems[0].1.len();
+        let mut acc = IqnIls::new(p, vec![0..n]);
+        let mut x = vec![0.0; n];
+        let mut out = Vec::new();
+        for (a, b) in problems {
+            let mut k = 1;
+            loop {
+                let xt: Vec<f64> = (0..n).map(|i| b[i] + dot(&a[i], &x)).collect();
+                let r: f64 = xt
+                    .iter()
+                    .zip(&x)
+                    .map(|(t, x)| (t - x).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if r <= tol * dot(&xt, &xt).sqrt() || k == 200 {
+                    acc.converged(&x, &xt);
+                    x.copy_from_slice(&xt);
+                    out.push((k, acc.columns()));
+                    break;
+                }
+                acc.update(&mut x, &xt, k == 1);
+                k += 1;
+            }
+        }
+        out
     }
 
     /// Fixed-point iteration x ↦ H(x) = b + A x with a contractive-or-not linear A of size n.
@@ -562,6 +634,71 @@ mod tests {
         // Constant relaxation 0.1 converges slowly: error factor |1 − 0.1·3.5| = 0.65 per iteration.
         let k = iterations(Method::Constant, &[vec![-2.5]], &[1.0], 1e-12);
         assert!((60..=70).contains(&k), "constant relaxation took {k}");
+    }
+
+    /// Reused windows pay while the operator stays; when it changes they mislead the least
+    /// squares, and a window stalled past `stalled_after` drops them and passes nothing on.
+    #[test]
+    fn a_stalled_window_drops_the_reused_columns() {
+        let n = 12;
+        // Two operators, each a multiple of I plus a rank-2 part (plain iteration diverges on
+        // both; a fresh window converges in a few iterations), the second with other
+        // multiples and directions: four windows of the first, four of the second.
+        let op = |c: f64, s: [f64; 2], f: [f64; 2]| -> Vec<Vec<f64>> {
+            let u = |k: usize, i: usize| (f[k] * (i + 1) as f64).sin();
+            (0..n)
+                .map(|i| {
+                    (0..n)
+                        .map(|j| {
+                            let d = if i == j { c } else { 0.0 };
+                            d + (0..2).map(|k| s[k] * u(k, i) * u(k, j)).sum::<f64>() / n as f64
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        let problems: Vec<(Vec<Vec<f64>>, Vec<f64>)> = (0..8)
+            .map(|w| {
+                let a = if w < 4 {
+                    op(-2.0, [3.0, -1.0], [0.7, 1.9])
+                } else {
+                    op(-1.2, [-2.5, 4.0], [0.3, 2.6])
+                };
+                let b = (0..n).map(|i| 1.0 + (i + w) as f64 * 0.1).collect();
+                (a, b)
+            })
+            .collect();
+        let tol = 1e-8;
+        let mut p = params(Method::IqnIls);
+        let fresh = windows(&p, &problems, tol);
+        p.reused_windows = 4;
+        let reused = windows(&p, &problems, tol);
+        p.stalled_after = Some(6);
+        let rule = windows(&p, &problems, tol);
+        let its = |w: &[(usize, usize)]| w.iter().map(|x| x.0).collect::<Vec<_>>();
+        let (fresh, reused, rule_its) = (its(&fresh), its(&reused), its(&rule));
+        // Reuse pays on the second to fourth windows of one operator.
+        for w in 1..4 {
+            assert!(reused[w] < fresh[w], "{reused:?} against {fresh:?}");
+        }
+        // At the change the old columns mislead: the reusing window is slower than a fresh one.
+        assert!(reused[4] > fresh[4], "{reused:?} against {fresh:?}");
+        // With the rule that window drops them after 6 iterations (a fresh window needs
+        // fewer, so reuse goes on until the change) and converges within 6 more than a fresh
+        // one, and passes no column on ...
+        assert!(
+            rule_its[..4] == reused[..4],
+            "{rule_its:?} against {reused:?}"
+        );
+        assert!(
+            rule_its[4] > 6 && rule_its[4] <= 6 + fresh[4],
+            "{rule_its:?} against {fresh:?}"
+        );
+        assert_eq!(rule[4].1, 0, "{rule:?}");
+        assert_eq!(rule_its[5], fresh[5], "{rule_its:?} against {fresh:?}");
+        // ... and the windows after the next reuse again.
+        assert!(rule_its[6] < fresh[6], "{rule_its:?} against {fresh:?}");
+        eprintln!("fresh {fresh:?}\nreused {reused:?}\nstalled_after 6 {rule_its:?}");
     }
 
     #[test]

@@ -28,6 +28,8 @@
 //! fields = ["area"]
 //! method = "iqn-ils"         # constant | aitken | iqn-ils
 //! initial_relaxation = 0.01
+//! # reused_windows = 4       # IQN-ILS: past windows whose columns are reused (default 0)
+//! # stalled_after = 8        # IQN-ILS: a window unconverged after 8 iterations drops them
 //! ```
 
 use std::collections::BTreeMap;
@@ -349,6 +351,11 @@ pub struct Acceleration {
     /// ones is below this fraction of its norm); 0 disables the filter.
     #[serde(default = "default_filter")]
     pub filter: f64,
+    /// IQN-ILS with reused windows: a window not converged after this many iterations is
+    /// stalled; it drops the columns of the earlier windows there and passes none of its own
+    /// on, so the next window starts without reused columns (default: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stalled_after: Option<usize>,
 }
 
 fn half() -> f64 {
