@@ -26,8 +26,9 @@ fn the_shipped_paper_study_is_36_designs_on_the_coarse_pair() {
         let d = c.design.as_ref().unwrap();
         assert_eq!((d.volume.radial, d.volume.axial), (3, 22));
         assert_eq!((d.volume.around, d.leaflet_elements), (4, [6, 8]));
-        // The closing run past its case's 30 steps, until the closed valve has settled.
-        let steps = if name == "closing" { 60 } else { 30 };
+        // Both runs past their cases' 30 steps, until the closed valve (60) and the open
+        // one's EOA (50) have settled.
+        let steps = if name == "closing" { 60 } else { 50 };
         assert_eq!(c.time.n_steps(), steps, "{name}");
         assert_eq!(c.output.checkpoint_every, 10, "{name}");
     }
@@ -236,7 +237,7 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     // Read again, nothing changes.
     assert_eq!(refresh_figures(&s, &out).unwrap(), 0);
     // Design 0 is done: its runs have the steps the study asks (the closing run 60, the
-    // opening 30; their summaries say 12 but are "ok" only once they ran them all).
+    // opening 50; their summaries say 12 but are "ok" only once they ran them all).
     let mark = |name: &str, steps: u64| {
         let dir = s.design_dir(&out, &s.designs[0]).join(name);
         let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
@@ -246,7 +247,7 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
         sum.write(&dir).unwrap();
     };
     mark("closing", 60);
-    mark("opening", 30);
+    mark("opening", 50);
     let todo = |s: &Study| s.todo(&out, false).iter().map(|d| d.id).collect::<Vec<_>>();
     assert!(!todo(&s).contains(&0));
     // A closing run of 30 steps where the study asks 60 (the study was changed since): the
