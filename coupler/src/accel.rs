@@ -548,6 +548,19 @@ mod tests {
         }
     }
 
+    /// H(x) = b + A x, and whether ‖H(x) − x‖ ≤ `tol` ‖H(x)‖.
+    fn image(a: &[Vec<f64>], b: &[f64], x: &[f64], tol: f64) -> (Vec<f64>, bool) {
+        let xt: Vec<f64> = (0..b.len()).map(|i| b[i] + dot(&a[i], x)).collect();
+        let r: f64 = xt
+            .iter()
+            .zip(x)
+            .map(|(t, x)| (t - x).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let done = r <= tol * dot(&xt, &xt).sqrt();
+        (xt, done)
+    }
+
     /// Windows of the fixed points x ↦ bᵥ + Aᵥ x, each from the last one's solution to a
     /// relative residual `tol`: the iterations of each and the columns each passes on.
     fn windows(
@@ -562,14 +575,8 @@ mod tests {
         for (a, b) in problems {
             let mut k = 1;
             loop {
-                let xt: Vec<f64> = (0..n).map(|i| b[i] + dot(&a[i], &x)).collect();
-                let r: f64 = xt
-                    .iter()
-                    .zip(&x)
-                    .map(|(t, x)| (t - x).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                if r <= tol * dot(&xt, &xt).sqrt() || k == 200 {
+                let (xt, done) = image(a, b, &x, tol);
+                if done || k == 200 {
                     acc.converged(&x, &xt);
                     x.copy_from_slice(&xt);
                     out.push((k, acc.columns()));
@@ -588,14 +595,8 @@ mod tests {
         let mut acc = build(&params(method), vec![0..n]);
         let mut x = vec![0.0; n];
         for k in 1..=500 {
-            let xt: Vec<f64> = (0..n).map(|i| b[i] + dot(&a[i], &x)).collect();
-            let r: f64 = xt
-                .iter()
-                .zip(&x)
-                .map(|(t, x)| (t - x).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if r <= tol * dot(&xt, &xt).sqrt() {
+            let (xt, done) = image(a, b, &x, tol);
+            if done {
                 return k;
             }
             acc.update(&mut x, &xt, k == 1);
