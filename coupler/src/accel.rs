@@ -492,24 +492,23 @@ impl Accelerator for IqnIls {
         self.vr = None;
         self.push_column(&r, xt);
         self.cap_columns();
-        if std::mem::take(&mut self.stalled) {
-            // A stalled window passes nothing on.
-            while !self.v.is_empty() {
-                self.remove_column(self.v.len() - 1);
-            }
-            self.windows = VecDeque::from([0]);
-        }
         let had_update = self.prev.is_some();
         self.prev = None;
         self.sums.iter_mut().for_each(|s| *s = 0.0);
         if had_update {
             self.first_window = false;
         }
-        // Keep the columns of at most `reused` finished windows.
+        // Keep the columns of at most `reused` finished windows (a stalled window passes
+        // nothing on).
+        let keep = if std::mem::take(&mut self.stalled) {
+            0
+        } else {
+            self.reused
+        };
         if self.windows[0] == 0 {
             self.windows.pop_front();
         }
-        while self.windows.len() > self.reused {
+        while self.windows.len() > keep {
             let n = self.windows.pop_back().unwrap_or(0);
             for _ in 0..n {
                 let last = self.v.len() - 1;

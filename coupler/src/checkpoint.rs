@@ -144,16 +144,10 @@ fn first_difference(
                     format!("{path}.{k}")
                 };
                 let (u, w) = (x.get(k), y.get(k));
-                if ITERATION_CAPS.contains(&k.as_str())
-                    && u.is_none_or(V::is_integer)
-                    && w.is_none_or(V::is_integer)
+                let both = |is: fn(&V) -> bool| u.is_none_or(is) && w.is_none_or(is);
+                if (ITERATION_CAPS.contains(&k.as_str()) && both(V::is_integer))
+                    || (k == CAP_POLICY && both(V::is_str))
                 {
-                    if u != w {
-                        caps.push(format!("`{p}` {} → {}", show(u), show(w)));
-                    }
-                    return None;
-                }
-                if k == CAP_POLICY && u.is_none_or(V::is_str) && w.is_none_or(V::is_str) {
                     if u != w {
                         caps.push(format!("`{p}` {} → {}", show(u), show(w)));
                     }
