@@ -19,6 +19,8 @@
 //! density = 1.0                        # g/cm³
 //! damping = 0.0                        # mass-proportional, 1/s
 //! output_every = 10                    # steps between XDMF outputs (0: none)
+//! max_newton_iterations = 30           # per solve
+//! warm_start = true                    # a window's later iterations from its last iterate
 //! geometry = "leaflets.json"           # surfaces of a geometry file (iga::io) …
 //! # surfaces = ["leaflet-1"]           # … all of them by default
 //! refine = { degree = 3, parts = [4, 4] }   # optional, every patch
@@ -651,9 +653,17 @@ impl Subsolver for ShellParticipant {
             max_iterations: self.params.max_newton_iterations,
             ..NewtonParams::default()
         };
-        // Every coupling iteration restarts from the prediction: outputs depend on inputs only.
+        // A window's first coupling iteration starts from the predictor; its later ones from
+        // the window's last iterate (`self.next`, set by the last solve that succeeded), which
+        // is near the answer once the coupling settles. A checkpoint is at a window's start,
+        // so a resumed run takes the same path. Failing from there, `Shell::step` solves
+        // again from the accepted displacement.
         let prev = self.state.clone();
-        let mut next = predict(&prev, step.dt, step.alpha);
+        let mut next = if self.params.warm_start && iteration > 1 {
+            self.next.clone()
+        } else {
+            predict(&prev, step.dt, step.alpha)
+        };
         let shell = self.shell.as_mut().expect("initialized");
         let info = shell
             .step(&prev, &mut next, step.dt, step.alpha, &loads, &params)
@@ -911,5 +921,109 @@ area_force = [0.0, 0.0, -90.0]
                 .unwrap();
         let e = case_loads(&bad, &shell).unwrap_err().to_string();
         assert!(e.contains("loads.edge[0].edge") && e.contains("rim"), "{e}");
+    }
+
+    /// A clamped plate under a follower pressure, one step in a coupling window: the
+    /// window's first iteration solves from the predictor; a second one with the inputs
+    /// unchanged starts from the first's answer, so Newton has nothing left to do (one
+    /// correction, the driver's least) and returns it, where a start from the predictor
+    /// (`warm_start = false`) takes the first's iterations again. With the pressure changed
+    /// by 1 %, the warm start still takes fewer iterations than the predictor's.
+    #[test]
+    fn later_coupling_iterations_start_from_the_last_iterate() {
+        let run = |warm: bool| {
+            let params = format!(
+                r#"
+material = "st-venant-kirchhoff"
+youngs_modulus = 1e6
+poisson_ratio = 0.3
+thickness = 0.01
+density = 1.0
+output_every = 0
+warm_start = {warm}
+refine = {{ degree = 2, parts = [4, 4] }}
+[[patch]]
+name = "plate"
+degrees = [1, 1]
+knots = [[0, 0, 1, 1], [0, 0, 1, 1]]
+points = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]
+edges = {{ rim = ["u0", "u1", "v0", "v1"] }}
+[[constraint]]
+kind = "clamped"
+patch = "plate"
+edge = "rim"
+"#
+            );
+            let cfg = Configure {
+                participant: "valve".into(),
+                kind: "solver".into(),
+                params_toml: params,
+                case_dir: ".".into(),
+                out_dir: std::env::temp_dir().to_string_lossy().into_owned(),
+                inputs: vec!["pressure".into()],
+                outputs: vec!["qp_position".into()],
+                dt: 1e-3,
+                steps: 1,
+                alpha: protocol::message::GenAlpha::from_rho_inf(0.5),
+                multiplier: None,
+                resume: false,
+            };
+            let mut p = ShellParticipant::new(&cfg).unwrap();
+            let decl = p.initialize(&cfg).unwrap();
+            let n = decl
+                .iter()
+                .find(|d| d.name == "qp_position")
+                .and_then(|d| d.len)
+                .unwrap();
+            let step = StepInfo {
+                step: 0,
+                t: 0.0,
+                dt: cfg.dt,
+                alpha: cfg.alpha,
+            };
+            p.predict(&step).unwrap();
+            let mut solve = |k: u32, pressure: f64| {
+                let mut x = vec![0.0; n];
+                let ins = [&[pressure][..]];
+                let mut outs = [&mut x[..]];
+                p.solve(
+                    &step,
+                    k,
+                    &Inputs::new(&cfg.inputs, &ins),
+                    &mut Outputs::new(&cfg.outputs, &mut outs),
+                )
+                .unwrap();
+                (p.last_iterations, x)
+            };
+            let first = solve(1, 1e3);
+            let again = solve(2, 1e3);
+            let changed = solve(3, 1.01e3);
+            (first, again, changed)
+        };
+        let ((n1, x1), (n2, x2), (n3, _)) = run(true);
+        let ((c1, _), (c2, _), (c3, _)) = run(false);
+        assert_eq!(
+            n1, c1,
+            "the first iteration starts from the predictor either way"
+        );
+        assert!(n1 >= 3, "the predictor's solve takes {n1} iterations");
+        assert_eq!(
+            c2, c1,
+            "from the predictor, the same inputs take {c2} iterations"
+        );
+        assert_eq!(
+            n2, 1,
+            "from the last iterate, the same inputs take {n2} iterations"
+        );
+        let deflection = x1
+            .iter()
+            .zip(&x2)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(deflection < 1e-12, "the answer moved by {deflection:e} cm");
+        assert!(
+            n3 < c3,
+            "1 % more pressure: {n3} iterations warm, {c3} cold"
+        );
     }
 }

@@ -63,6 +63,10 @@ pub struct Params {
     /// Newton iterations allowed per solve.
     #[serde(default = "thirty")]
     pub max_newton_iterations: usize,
+    /// A window's later coupling iterations start Newton from the window's last iterate
+    /// (true, the default) rather than from the predictor.
+    #[serde(default = "yes")]
+    pub warm_start: bool,
     /// The immersed fluid's penalties: `qp_force` is then the fluid's part G = w (C u_f + λ n)
     /// of its force, and the shell takes the rest, −w C u_s, implicitly in its own velocity
     /// ([`crate::shell::ImmersedPenalty`]). The same values as the fluid's `immersed`.
@@ -88,6 +92,10 @@ fn three() -> usize {
 fn ten() -> u64 {
     10
 }
+fn yes() -> bool {
+    true
+}
+
 fn thirty() -> usize {
     30
 }
