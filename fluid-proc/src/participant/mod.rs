@@ -13,6 +13,7 @@
 //! output_every = 10                      # steps between XDMF outputs (0: none)
 //! substeps = 2                           # halvings allowed to a failing step (default 0)
 //! # warm_start = true                   # Newton from the last coupling iterate (default)
+//! # newton_rtol = 1e-8                   # Newton's tolerance, against the window's first residual
 //! [participant.params.mesh]              # an O-grid pipe along z …
 //! radius = 0.5
 //! length = 5.0
@@ -522,6 +523,7 @@ impl Subsolver for FluidParticipant {
         let newton = NewtonParams {
             substeps: self.params.substeps,
             halvings: self.window_halvings,
+            rtol: self.params.newton_rtol,
             ..NewtonParams::default()
         };
         // The window's first iteration has no warm start (accept and reject drop it).
@@ -729,5 +731,51 @@ impl Subsolver for FluidParticipant {
             self.reopen_results(t)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A Newton tolerance outside (0, 1) is refused at the check, naming the parameter.
+    #[test]
+    fn a_newton_tolerance_outside_the_unit_interval_is_refused() {
+        for (rtol, ok) in [
+            ("1e-6", true),
+            ("0.0", false),
+            ("1.0", false),
+            ("nan", false),
+        ] {
+            let cfg = Configure {
+                participant: "fluid".into(),
+                kind: "solver".into(),
+                params_toml: format!(
+                    "newton_rtol = {rtol}\noutput_every = 0\n\
+                     mesh = {{ box = {{ lo = [0, 0, 0], hi = [1, 1, 1], elements = [1, 1, 1], degree = 2 }} }}"
+                ),
+                case_dir: ".".into(),
+                out_dir: std::env::temp_dir().to_string_lossy().into_owned(),
+                inputs: vec![],
+                outputs: vec![],
+                dt: 1e-3,
+                steps: 1,
+                alpha: protocol::message::GenAlpha::from_rho_inf(0.5),
+                multiplier: None,
+                resume: false,
+            };
+            let r = FluidParticipant::new(&cfg).unwrap().check(&cfg);
+            match (r, ok) {
+                (Ok(_), true) => {}
+                (Err(e), false) => {
+                    let e = e.to_string();
+                    assert!(e.contains("newton_rtol") && e.contains("(0, 1)"), "{e}");
+                }
+                (r, _) => panic!(
+                    "newton_rtol = {rtol}: {:?}",
+                    r.map(|_| ()).map_err(|e| e.to_string())
+                ),
+            }
+        }
     }
 }

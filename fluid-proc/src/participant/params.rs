@@ -33,6 +33,12 @@ pub struct Params {
     /// taken against the first iteration's predictor residual). Default true.
     #[serde(default = "yes")]
     pub warm_start: bool,
+    /// Newton's relative tolerance per solve, against the window's first (predictor)
+    /// residual (default 1e-8, [`crate::solver::NewtonParams`]). Under a coupling converged
+    /// to a relative 1e-3, a solve to 1e-6 leaves an error a thousand times below the
+    /// coupling's and saves about one tangent solve per coupling iteration.
+    #[serde(default = "newton_rtol")]
+    pub newton_rtol: f64,
     /// The mesh.
     pub mesh: MeshParams,
     /// Boundary conditions.
@@ -166,6 +172,10 @@ pub struct PlaneSpec {
     /// Points per side.
     #[serde(default = "default_samples")]
     pub samples: usize,
+}
+
+fn newton_rtol() -> f64 {
+    crate::solver::NewtonParams::default().rtol
 }
 
 fn yes() -> bool {

@@ -7,6 +7,13 @@ impl FluidParticipant {
     /// Builds the solver with its boundary conditions and declares the fields.
     pub(super) fn setup(&mut self, cfg: &Configure) -> SolverResult<Vec<FieldDecl>> {
         let p = &self.params;
+        if !(p.newton_rtol > 0.0 && p.newton_rtol < 1.0) {
+            return Err(FluidError::parameter(
+                "newton_rtol",
+                format!("must lie in (0, 1), got {}", p.newton_rtol),
+            )
+            .into());
+        }
         let mesh = p.mesh.build(std::path::Path::new(&cfg.case_dir))?;
         let fluid = Fluid {
             density: p.density,
