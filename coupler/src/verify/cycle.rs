@@ -68,8 +68,8 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
     if quick {
         case.time.steps = Some(3);
         let sum = ok(s.run(&case, "valve-cycle-quick"))?;
-        // Reached: balance 1.5e-6 (the coarse lumen's; M0's opening case 7.4e-8), 7 passes
-        // per step (9, 7, 5).
+        // Reached: balance 1.7e-6 (the coarse lumen's; M0's opening case 7.4e-8), 3 passes
+        // per step (3, 3, 3; 9, 7, 5 before the band of scaled τ_M and the absolute measure).
         let (balance, scale) = mass_balance(&sum)?;
         rows.push(
             Row::new(
@@ -88,7 +88,7 @@ pub(super) fn check(quick: bool, s: &Setup) -> Result<Vec<Row>, String> {
             CASE,
             "3 steps: coupling passes per step (IQN-ILS on the leaflets' qp_velocity)",
             sum.mean_iterations,
-            10.0,
+            5.0,
         ));
         let f = sum.cycle.clone().unwrap_or_default();
         rows.push(Row::reported(
