@@ -36,7 +36,8 @@ save)
         done
         n=$((n + 1))
     done
-    for f in study.csv study.json trends.json eoa-ca.png parameters.png; do
+    # The plots are not kept: they are drawn again from the table (`valsalva study … --collect`).
+    for f in study.csv study.json trends.json; do
         [ -f "$out/$f" ] && cp "$out/$f" "$record/"
     done
     echo "study-record: $n designs done saved to $record"
