@@ -36,7 +36,8 @@ pub struct Params {
     /// Newton's relative tolerance per solve, against the window's first (predictor)
     /// residual (default 1e-8, [`crate::solver::NewtonParams`]). Under a coupling converged
     /// to a relative 1e-3, a solve to 1e-6 leaves an error a thousand times below the
-    /// coupling's and saves about one tangent solve per coupling iteration.
+    /// coupling's (on the closing case: 1.80 tangent solves per coupling iteration
+    /// against 2.17, README).
     #[serde(default = "newton_rtol")]
     pub newton_rtol: f64,
     /// The mesh.
