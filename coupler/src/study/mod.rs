@@ -434,12 +434,16 @@ pub fn evaluate(
         detail: e.to_string(),
     })?;
     let mut r = DesignResult::new(d);
+    let mut runs = (0.0, 0.0);
     match space::admissible(&study.base_design(), d.x, &study.runs[0].1.dir) {
         Err(reason) => r.status = format!("inadmissible: {reason}"),
         Ok(built) => {
             r.set_metrics(&built.metrics);
             match run_design(study, d, &dir, bin_dir, &mut r) {
-                Ok(()) => r.status = "ok".into(),
+                Ok(RunTimes { here, total }) => {
+                    r.status = "ok".into();
+                    runs = (here, total);
+                }
                 Err(e) => {
                     // Stopped by a signal (the study was stopped): not done, no result; the
                     // next start runs it again, resuming its runs from their checkpoints.
@@ -449,9 +453,18 @@ pub fn evaluate(
             }
         }
     }
-    r.wall_time = t0.elapsed().as_secs_f64();
+    // The runs' wall times from their summaries count every process that worked on them, so
+    // a design resumed after a stop reports all of its cost.
+    r.wall_time = t0.elapsed().as_secs_f64() - runs.0 + runs.1;
     r.write(&dir)?;
     Ok(r)
+}
+
+/// The wall time of a design's runs, s: in this process, and over every process that worked
+/// on them (their summaries' `wall_time`, which a resumed run carries on).
+struct RunTimes {
+    here: f64,
+    total: f64,
 }
 
 /// The runs of design `d` into `dir`, their figures into `r`.
@@ -461,7 +474,11 @@ fn run_design(
     dir: &Path,
     bin_dir: Option<PathBuf>,
     r: &mut DesignResult,
-) -> Result<(), String> {
+) -> Result<RunTimes, String> {
+    let mut times = RunTimes {
+        here: 0.0,
+        total: 0.0,
+    };
     for (name, base) in &study.runs {
         let mut case = base.clone();
         let design = case.design.as_mut().expect("checked at load");
@@ -476,11 +493,14 @@ fn run_design(
             timeout: None,
             resume,
         };
+        let t = std::time::Instant::now();
         let sum = crate::run::run_loaded(case, &opts, bin_dir.clone())
             .map_err(|(e, _)| format!("{name} run: {e}"))?;
+        times.here += t.elapsed().as_secs_f64();
+        times.total += sum.wall_time;
         figures(study, name, &sum, r)?;
     }
-    Ok(())
+    Ok(times)
 }
 
 /// The figures of run `name` of a design, read off its summary into `r`: quasi-steady, the
@@ -549,12 +569,20 @@ pub fn refresh_figures(study: &Study, out: &Path) -> Result<usize, CouplerError>
             unconverged: None,
             ..old.clone()
         };
+        let mut runs_total = 0.0;
         let fresh = study.runs.iter().all(|(name, _)| {
             std::fs::read_to_string(dir.join(name).join("summary.json"))
                 .ok()
                 .and_then(|t| serde_json::from_str::<crate::output::Summary>(&t).ok())
-                .is_some_and(|sum| figures(study, name, &sum, &mut r).is_ok())
+                .is_some_and(|sum| {
+                    runs_total += sum.wall_time;
+                    figures(study, name, &sum, &mut r).is_ok()
+                })
         });
+        // A result written before the runs' own times were summed counted only its last
+        // process's share of them (a design resumed after a stop): the runs' total is the
+        // lower bound, short of the geometry check's second or so.
+        r.wall_time = r.wall_time.max(runs_total);
         if fresh && r != old {
             r.write(&dir)?;
             changed += 1;
@@ -623,7 +651,7 @@ pub fn run(
             if retry_failed {
                 study.forget_result(out, &d);
             }
-            let child = spawn_design(study, out, &d, exe, bin_dir)?;
+            let child = spawn_design(study, out, &d, exe, bin_dir, threads_per_design(jobs))?;
             eprintln!(
                 "valsalva study: design {} (x1, x2, x3) = ({}, {}, {}) started",
                 d.id, d.x[0], d.x[1], d.x[2]
@@ -703,14 +731,28 @@ pub fn unsteady(r: &DesignResult) -> String {
     }
 }
 
-/// Starts `exe study FILE --out OUT --design N [--bin-dir DIR]` for design `d`, killed if
-/// this process dies.
+/// The threads each of `jobs` designs at once is given (its solvers' `RAYON_NUM_THREADS`):
+/// the cores shared out, at least one; None when the user set `RAYON_NUM_THREADS` (theirs
+/// is kept). Measured here, two designs at once on two cores: one thread each took 7 % less
+/// time per coupling pass than rayon's default of two each (the closing run's closure, the
+/// same fluid Newton iterations per pass: 3.2 against 3.4 s and 3.4 against 3.7 s).
+pub fn threads_per_design(jobs: usize) -> Option<usize> {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+        return None;
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Some((cores / jobs.max(1)).max(1))
+}
+
+/// Starts `exe study FILE --out OUT --design N [--bin-dir DIR]` for design `d` (with
+/// `RAYON_NUM_THREADS = threads`, if given), killed if this process dies.
 fn spawn_design(
     study: &Study,
     out: &Path,
     d: &DesignPoint,
     exe: &Path,
     bin_dir: Option<&Path>,
+    threads: Option<usize>,
 ) -> Result<std::process::Child, CouplerError> {
     use std::os::unix::process::CommandExt;
     let dir = study.design_dir(out, d);
@@ -740,6 +782,9 @@ fn spawn_design(
             detail: e.to_string(),
         })?)
         .stderr(log);
+    if let Some(n) = threads {
+        cmd.env("RAYON_NUM_THREADS", n.to_string());
+    }
     // SAFETY: async-signal-safe calls only, between fork and exec.
     unsafe {
         cmd.pre_exec(|| {

@@ -58,7 +58,8 @@ pub struct DesignResult {
     /// The largest |Gaussian curvature| of the three leaflets, 1/cm² (0 for a developable
     /// surface, one cut from a flat sheet without stretching).
     pub max_gaussian_curvature: Option<f64>,
-    /// Wall time of the evaluation, s.
+    /// Wall time of the evaluation, s: its geometry check and its runs, the runs' times
+    /// summed over every process that worked on them (a design resumed after a stop).
     pub wall_time: f64,
     /// Quasi-steady: the spread of the EOA over the steps its median is taken of
     /// ([`crate::cycle::spread_last`]: the range of their middle half over the median): how

@@ -158,6 +158,18 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
         assert_eq!(design.len(), 1, "one design process at a time");
         let solvers = children_of(design[0]);
         assert!(!solvers.is_empty(), "the design's solvers");
+        // One design at a time: its solvers are given every core.
+        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+            let cores = std::thread::available_parallelism().unwrap().get();
+            for &p in &solvers {
+                let env = std::fs::read(format!("/proc/{p}/environ")).unwrap_or_default();
+                let threads = env
+                    .split(|&b| b == 0)
+                    .find_map(|v| v.strip_prefix(b"RAYON_NUM_THREADS="))
+                    .map(|v| String::from_utf8_lossy(v).to_string());
+                assert_eq!(threads, Some(cores.to_string()), "solver {p}");
+            }
+        }
         // SAFETY: kill(2) of our own child.
         unsafe { libc::kill(study.id() as i32, signal) };
         let status = study.wait().unwrap();
@@ -181,6 +193,21 @@ fn a_study_evaluates_its_designs_lists_the_inadmissible_one_and_skips_what_is_do
         "{resumed}"
     );
     assert_eq!(rows_without_wall_time(&out2), rows_without_wall_time(&out));
+    // The stopped design's wall time is all of its cost: its runs' times summed over the
+    // three processes that worked on them (their summaries carry them on), not only the
+    // last process's share.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("study.json")).unwrap()).unwrap();
+    let d = out2.join("designs/design-001");
+    let runs: f64 = ["closing", "opening"]
+        .iter()
+        .map(|run| summary(&d.join(run))["wall_time"].as_f64().unwrap())
+        .sum();
+    let wall = json["rows"][1]["wall_time"].as_f64().unwrap();
+    assert!(
+        wall >= runs && wall < runs + 30.0,
+        "{wall} s, runs {runs} s"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
