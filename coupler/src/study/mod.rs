@@ -400,7 +400,9 @@ impl Study {
 /// Designs at once on this machine: one per core, at most one per 4 GiB of memory, at least
 /// one. A design keeps about one core busy: its fluid and shell take turns within a coupling
 /// iteration (measured here: fluid 75 % and shell 21 % of a core), so two designs on two
-/// cores evaluated the paper's designs 1.3–1.5 times faster than one at a time.
+/// cores evaluated the paper's designs 1.3–1.5 times faster than one at a time (with one
+/// thread each, [`threads_per_design`], over the closing runs' steps 20–29: 3.2 and 3.4 s
+/// per coupling pass against 2.37 s alone with two threads, 1.4 times the passes a second).
 pub fn default_jobs() -> usize {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mem_gib = std::fs::read_to_string("/proc/meminfo")
