@@ -14,7 +14,12 @@
 //! parameter over the designs evaluated (ties given their mean rank): the trend holds when ρ
 //! has the expected sign. Beside it, every pair of neighbouring designs (one grid step apart
 //! in that parameter, the others equal) where the figure moves against the sign is listed:
-//! where on the grid the trend fails. The result is `DIR/trends.json`, also printed.
+//! where on the grid the trend fails, and whether it moves by more than the noise of the two
+//! figures: quasi-steady, a figure's spread over the steps its median is taken of (the range
+//! of their middle half, [`crate::cycle::spread_last`]). A pair against by no more than the
+//! mean of the two designs' spreads (in cm²) is within the noise: it does not contradict the
+//! trend, and a trend whose every pair against is within it is named not resolved at this
+//! resolution rather than contradicted. The result is `DIR/trends.json`, also printed.
 
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +77,18 @@ pub struct Against {
     pub to: usize,
     /// The figure at `from` and at `to`.
     pub values: [f64; 2],
+    /// Whether it moves by more than the mean of the two designs' spreads of the figure, in
+    /// cm² (unknown, `None`, where either has no spread: cycle mode).
+    #[serde(default)]
+    pub beyond_spread: Option<bool>,
+}
+
+impl Against {
+    /// Whether this pair contradicts the trend: it moves against it by more than its spread
+    /// (or its spread is unknown).
+    pub fn contradicts(&self) -> bool {
+        self.beyond_spread != Some(false)
+    }
 }
 
 /// One (figure, parameter) check.
@@ -167,11 +184,17 @@ pub fn check(spec: &TrendSpec, rows: &[DesignResult], designs: &[[f64; 3]]) -> T
         ..Default::default()
     };
     type Figure = fn(&DesignResult) -> f64;
-    let figures: [(&str, Option<[Sign; 3]>, Figure); 2] = [
-        ("eoa", spec.eoa, |r| r.eoa.unwrap_or(f64::NAN)),
-        ("ca", spec.ca, |r| r.ca.unwrap_or(f64::NAN)),
+    type Spread = fn(&DesignResult) -> Option<f64>;
+    let figures: [(&str, Option<[Sign; 3]>, Figure, Spread); 2] = [
+        (
+            "eoa",
+            spec.eoa,
+            |r| r.eoa.unwrap_or(f64::NAN),
+            |r| r.eoa_spread,
+        ),
+        ("ca", spec.ca, |r| r.ca.unwrap_or(f64::NAN), |r| r.ca_spread),
     ];
-    for (name, signs, value) in figures {
+    for (name, signs, value, spread) in figures {
         let Some(signs) = signs else { continue };
         for (k, expected) in signs.into_iter().enumerate() {
             let p: Vec<f64> = ok.iter().map(|r| x(r)[k]).collect();
@@ -207,10 +230,14 @@ pub fn check(spec: &TrendSpec, rows: &[DesignResult], designs: &[[f64; 3]]) -> T
                         Sign::Down => fb > fa,
                     };
                     if wrong {
+                        let noise = spread(a)
+                            .zip(spread(b))
+                            .map(|(sa, sb)| 0.5 * (sa * fa.abs() + sb * fb.abs()));
                         against.push(Against {
                             from: a.id,
                             to: b.id,
                             values: [fa, fb],
+                            beyond_spread: noise.map(|n| (fb - fa).abs() > n),
                         });
                     }
                 }
@@ -262,21 +289,30 @@ pub fn lines(r: &TrendReport) -> Vec<String> {
             Sign::Down => "down",
         };
         // (ρ is NaN where the designs evaluated so far share one value of the parameter.)
+        let contradicting = t.against.iter().filter(|a| a.contradicts()).count();
         let status = if t.rho.is_nan() {
             format!("undetermined, one value of {} among them", t.parameter)
         } else if t.holds {
             "holds".into()
+        } else if contradicting == 0 {
+            "FAILS, not resolved (every pair against within its designs' spread)".into()
         } else {
             "FAILS".into()
         };
+        let within = t.against.len() - contradicting;
         out.push(format!(
-            "{} with {}: expected {sign}, Spearman ρ = {:+.2} over {} designs: {status}; {} of {} neighbouring pairs against{}",
+            "{} with {}: expected {sign}, Spearman ρ = {:+.2} over {} designs: {status}; {} of {} neighbouring pairs against{}{}",
             t.figure.to_uppercase(),
             t.parameter,
             t.rho,
             r.designs,
             t.against.len(),
             t.pairs,
+            if within > 0 {
+                format!(", {within} of them within their spread")
+            } else {
+                String::new()
+            },
             if t.against.is_empty() {
                 String::new()
             } else {
@@ -284,7 +320,14 @@ pub fn lines(r: &TrendReport) -> Vec<String> {
                     " ({})",
                     t.against
                         .iter()
-                        .map(|a| format!("{}→{}: {:.3}→{:.3}", a.from, a.to, a.values[0], a.values[1]))
+                        .map(|a| format!(
+                            "{}→{}: {:.3}→{:.3}{}",
+                            a.from,
+                            a.to,
+                            a.values[0],
+                            a.values[1],
+                            if a.contradicts() { "" } else { " within" }
+                        ))
                         .collect::<Vec<_>>()
                         .join(", ")
                 )
@@ -409,5 +452,67 @@ mod tests {
             "{}",
             l[6]
         );
+    }
+
+    /// A pair against the trend by less than its designs' spreads is within the noise: on
+    /// the study's first figures (designs (0.05, 0.1, 0.5), (0.05, 0.1, 0.8), (0.05, 0.1, 1.1)
+    /// and (0.05, 0.3, 0.5): EOA and its spread), x2's one pair moves by 0.074 cm² against a
+    /// noise of ½(0.048 · 2.596 + 0.060 · 2.522) = 0.138 (not resolved), x3's 0.8 → 1.1 by
+    /// 0.293 against ½(0.043 · 2.442 + 0.084 · 2.736) = 0.167 (contradicted).
+    #[test]
+    fn a_pair_against_within_its_spread_does_not_contradict() {
+        let rows: Vec<DesignResult> = [
+            (0, [0.05, 0.1, 0.5], 2.596, 0.048),
+            (1, [0.05, 0.1, 0.8], 2.442, 0.043),
+            (2, [0.05, 0.1, 1.1], 2.736, 0.084),
+            (4, [0.05, 0.3, 0.5], 2.522, 0.060),
+        ]
+        .into_iter()
+        .map(|(id, x, eoa, s)| DesignResult {
+            eoa_spread: Some(s),
+            ..result(id, x, eoa, 1.0)
+        })
+        .collect();
+        let spec = TrendSpec {
+            eoa: Some([Sign::Down, Sign::Up, Sign::Down]),
+            ca: None,
+            best_eoa: vec![],
+            best_of: None,
+        };
+        let designs: Vec<[f64; 3]> = rows.iter().map(|r| [r.x1, r.x2, r.x3]).collect();
+        let r = check(&spec, &rows, &designs);
+        let x2 = &r.trends[1];
+        assert!(!x2.holds && x2.against.len() == 1, "{x2:?}");
+        assert_eq!(x2.against[0].beyond_spread, Some(false));
+        assert!(!x2.against[0].contradicts());
+        let x3 = &r.trends[2];
+        assert!(
+            !x3.holds && x3.pairs == 2 && x3.against.len() == 1,
+            "{x3:?}"
+        );
+        assert_eq!((x3.against[0].from, x3.against[0].to), (1, 2));
+        assert_eq!(x3.against[0].beyond_spread, Some(true));
+        let l = lines(&r);
+        assert!(
+            l[1].contains("FAILS, not resolved") && l[1].contains("1 of them within their spread"),
+            "{}",
+            l[1]
+        );
+        assert!(
+            l[2].contains(": FAILS;") && l[2].contains("1→2: 2.442→2.736)"),
+            "{}",
+            l[2]
+        );
+        // Without spreads (cycle mode) a pair against contradicts.
+        let bare: Vec<DesignResult> = rows
+            .iter()
+            .map(|r| DesignResult {
+                eoa_spread: None,
+                ..r.clone()
+            })
+            .collect();
+        let r = check(&spec, &bare, &designs);
+        assert_eq!(r.trends[1].against[0].beyond_spread, None);
+        assert!(lines(&r)[1].contains(": FAILS;"));
     }
 }
