@@ -261,7 +261,7 @@ pub fn heat_map(
 pub type PointSet<'a> = (&'a str, Vec<(f64, f64)>, bool);
 
 /// One scatter panel: a title, axis labels and named sets of points, each drawn as dots, or
-/// as dots joined in order.
+/// as dots joined in order, and notes: text set beside points (e.g. which design a dot is).
 pub struct ScatterPanel<'a> {
     /// Caption.
     pub title: &'a str,
@@ -271,6 +271,8 @@ pub struct ScatterPanel<'a> {
     pub y_label: &'a str,
     /// (legend, points, joined).
     pub sets: Vec<PointSet<'a>>,
+    /// (point, text): the text set just above and right of the point.
+    pub notes: Vec<((f64, f64), String)>,
 }
 
 /// Draws `panels` on a grid of `cols` columns into the PNG `path` (through a temporary
@@ -356,6 +358,17 @@ pub fn scatter(path: &Path, cols: usize, panels: &[ScatterPanel<'_>]) -> Result<
                     s.label(*name)
                         .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
                 }
+            }
+            if text {
+                let notes = panel
+                    .notes
+                    .iter()
+                    .filter(|((x, y), _)| x.is_finite() && y.is_finite());
+                chart
+                    .draw_series(notes.map(|(p, t)| {
+                        EmptyElement::at(*p) + Text::new(t.clone(), (5, -14), ("sans-serif", 11))
+                    }))
+                    .map_err(|e| err(e.to_string()))?;
             }
             if text && panel.sets.len() > 1 {
                 chart

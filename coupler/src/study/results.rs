@@ -333,6 +333,12 @@ fn plots(rows: &[Row], out: &Path) -> Result<(), CouplerError> {
             x_label: "CA, cm²",
             y_label: "EOA, cm²",
             sets: vec![("Pareto front", front, true), ("dominated", others, false)],
+            // Each dot named by its design's index (the table's `design`).
+            notes: rows
+                .iter()
+                .filter(|r| r.pareto_rank.is_some())
+                .map(|r| (point(&r.result), r.result.id.to_string()))
+                .collect(),
         }],
     )?;
     let ok: Vec<&DesignResult> = rows
@@ -365,6 +371,7 @@ fn plots(rows: &[Row], out: &Path) -> Result<(), CouplerError> {
                 x_label: name,
                 y_label: what,
                 sets: vec![("designs", against(x, y), false)],
+                notes: Vec::new(),
             });
         }
     }

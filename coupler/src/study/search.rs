@@ -408,12 +408,14 @@ fn write(
                     ("front (surfaces)", front, false),
                     ("designs run", runs, false),
                 ],
+                notes: Vec::new(),
             },
             ScatterPanel {
                 title: "The front: CA against the largest |K|",
                 x_label: "max |Gaussian curvature|, 1/cm²",
                 y_label: "CA, cm²",
                 sets: vec![("front (surfaces)", ca_k, false)],
+                notes: Vec::new(),
             },
         ],
     )
