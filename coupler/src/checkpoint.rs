@@ -105,15 +105,18 @@ fn case_text(case: &Case) -> String {
     toml::to_string(&v).unwrap_or_default()
 }
 
-/// The keys of iteration caps (Newton, coupling, GMRES, prestress): a resumed run may change
-/// them. Raising a cap leaves every iterate the same until the old cap would have been
-/// reached, so that a run stopped by a cap can be given more iterations and go on from its
-/// last checkpoint; any other change is another case.
-pub const ITERATION_CAPS: [&str; 4] = [
+/// The keys of iteration caps (Newton, coupling, GMRES, prestress) and of the coupling
+/// passes after which an accelerated window counts as stalled (`stalled_after`, see
+/// [`crate::accel`]): a resumed run may change them. Raising a cap leaves every iterate the
+/// same until the old cap would have been reached, so that a run stopped by a cap can be given
+/// more iterations and go on from its last checkpoint; `stalled_after` likewise changes
+/// nothing in a window that converges before it. Any other change is another case.
+pub const ITERATION_CAPS: [&str; 5] = [
     "max_iterations",
     "max_newton_iterations",
     "max_iter",
     "max_gmres",
+    "stalled_after",
 ];
 
 /// The policy at the coupling's pass cap (`coupling.on_max_iterations`: fail, or accept the
@@ -478,8 +481,14 @@ mod tests {
             .params
             .insert("max_newton_iterations".into(), toml::Value::Integer(60));
         raised.coupling.on_max_iterations = crate::case::OnMax::Continue;
+        raised.coupling.acceleration[0].stalled_after = Some(20);
         let caps = c.check_against(&raised).unwrap();
-        assert_eq!(caps.len(), 3, "{caps:?}");
+        assert_eq!(caps.len(), 4, "{caps:?}");
+        assert!(
+            caps.iter()
+                .any(|s| s.contains("`coupling.acceleration[0].stalled_after` absent → 20")),
+            "{caps:?}"
+        );
         assert!(
             caps.iter()
                 .any(|s| s.contains("`coupling.on_max_iterations` \"fail\" → \"continue\"")),
