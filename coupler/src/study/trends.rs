@@ -295,7 +295,7 @@ pub fn lines(r: &TrendReport) -> Vec<String> {
         } else if t.holds {
             "holds".into()
         } else if contradicting == 0 {
-            "FAILS, not resolved (every pair against within its designs' spread)".into()
+            "FAILS, not resolved (no pair moves against it beyond its designs' spread)".into()
         } else {
             "FAILS".into()
         };
