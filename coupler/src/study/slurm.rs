@@ -211,8 +211,9 @@ mod tests {
         assert_eq!(array_indices(&[4, 2, 3, 3]), "2-4");
     }
 
-    /// The script of the shipped study with its defaults: one task per design, the same
-    /// command as a local design process, absolute paths, quoted.
+    /// The script of the shipped study with its `[slurm]` (one CPU, 2G and 1.5 h a design):
+    /// one task per design, the same command as a local design process, absolute paths,
+    /// quoted.
     #[test]
     fn the_script_runs_one_design_per_task() {
         let cases = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases");
@@ -229,7 +230,7 @@ mod tests {
         );
         assert!(t.contains("#SBATCH --array=0-4,6-35%8\n"), "{t}");
         assert!(
-            t.contains("#SBATCH --cpus-per-task=2\n#SBATCH --mem=4G\n"),
+            t.contains("#SBATCH --cpus-per-task=1\n#SBATCH --mem=2G\n#SBATCH --time=01:30:00\n"),
             "{t}"
         );
         assert!(
