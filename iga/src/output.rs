@@ -609,6 +609,123 @@ impl XdmfWriter {
     }
 }
 
+/// A series written by an [`XdmfWriter`], read back: its mesh, output times and moved
+/// geometry (for post-processing a run's results, e.g. `shell-proc open-area`).
+///
+/// The file is opened read-only without HDF5's file lock, so a series a run is still writing
+/// can be read: its times are those flushed when it was opened.
+pub struct SeriesReader {
+    path: PathBuf,
+    file: hdf5::File,
+    kind: CellKind,
+    cells: Vec<i64>,
+    points: usize,
+    times: Vec<f64>,
+}
+
+impl SeriesReader {
+    /// Opens `<stem>.h5` at `path`.
+    ///
+    /// # Errors
+    /// [`IgaError::Output`] naming the file: absent, unreadable, or not a series an
+    /// [`XdmfWriter`] wrote.
+    pub fn open(path: &Path) -> Result<Self, IgaError> {
+        let e = h5(path);
+        let bad = |detail: String| IgaError::Output {
+            path: path.display().to_string(),
+            detail,
+        };
+        if !path.is_file() {
+            return Err(bad("no such file".into()));
+        }
+        let file = hdf5::File::with_options()
+            .with_fapl(|p| p.file_locking(false))
+            .open(path)
+            .map_err(&e)?;
+        let topology = file
+            .dataset("mesh/topology")
+            .map_err(|_| bad("no /mesh/topology: not a series valsalva wrote".into()))?;
+        let kind = match topology.shape().get(1) {
+            Some(8) => CellKind::Hexahedron,
+            Some(4) => CellKind::Quadrilateral,
+            n => return Err(bad(format!("cells of {n:?} nodes"))),
+        };
+        let cells: Vec<i64> = topology.read_raw().map_err(&e)?;
+        let points = file
+            .dataset("mesh/geometry")
+            .map_err(|_| bad("no /mesh/geometry: not a series valsalva wrote".into()))?
+            .shape()[0];
+        if let Some(c) = cells.iter().find(|&&c| c < 0 || c as usize >= points) {
+            return Err(bad(format!(
+                "a cell's point {c} outside the {points} points"
+            )));
+        }
+        let times: Vec<f64> = file
+            .dataset(TIMES)
+            .map_err(|_| bad("no output times: written by an older valsalva".into()))?
+            .read_raw()
+            .map_err(&e)?;
+        Ok(Self {
+            path: path.to_owned(),
+            file,
+            kind,
+            cells,
+            points,
+            times,
+        })
+    }
+
+    /// The cells' kind.
+    pub fn kind(&self) -> CellKind {
+        self.kind
+    }
+
+    /// The cells, [`CellKind`]'s node count indices each (0-based).
+    pub fn cells(&self) -> &[i64] {
+        &self.cells
+    }
+
+    /// The number of points.
+    pub fn num_points(&self) -> usize {
+        self.points
+    }
+
+    /// The output times.
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The points at output `k` (points × 3: the moved geometry, or the reference one where
+    /// that output wrote none).
+    ///
+    /// # Errors
+    /// [`IgaError::Output`] naming the file, also for `k` past the last output.
+    pub fn geometry(&self, k: usize) -> Result<Vec<f64>, IgaError> {
+        let e = h5(&self.path);
+        if k >= self.times.len() {
+            return Err(IgaError::Output {
+                path: self.path.display().to_string(),
+                detail: format!("output {k}: the series has {}", self.times.len()),
+            });
+        }
+        let step = format!("{k:06}");
+        let group = self.file.group("geometry").map_err(&e)?;
+        let set = if group.link_exists(&step) {
+            group.dataset(&step)
+        } else {
+            self.file.dataset("mesh/geometry")
+        };
+        let g: Vec<f64> = set.map_err(&e)?.read_raw().map_err(&e)?;
+        if g.len() != 3 * self.points {
+            return Err(IgaError::Output {
+                path: self.path.display().to_string(),
+                detail: format!("output {k}: {} values for {} points", g.len(), self.points),
+            });
+        }
+        Ok(g)
+    }
+}
+
 /// Writes `<dir>/<name>`, one XDMF temporal collection of the series `<dir>/<stem>.xdmf`
 /// (each written by an [`XdmfWriter`]; absent ones skipped) in which every output time of the
 /// first series is a spatial collection of every series' grid at that time (those without
@@ -754,6 +871,20 @@ mod tests {
         }
         let index = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.xdmf"))).unwrap();
         assert_eq!(index("whole").replace("whole.h5", "cut.h5"), index("cut"));
+        // Read back: the times, and each output's moved points.
+        let r = SeriesReader::open(&dir.join("cut.h5")).unwrap();
+        assert_eq!(r.kind(), CellKind::Quadrilateral);
+        assert_eq!((r.cells(), r.num_points()), (&[0, 1, 2, 3][..], 4));
+        assert_eq!(r.times(), &[0.1, 0.2, 0.30000000000000004, 0.4]);
+        let moved: Vec<f64> = geom.iter().map(|x| x + 0.4).collect();
+        assert_eq!(r.geometry(3).unwrap(), moved);
+        let e = r.geometry(4).unwrap_err().to_string();
+        assert!(e.contains("cut.h5") && e.contains("output 4"), "{e}");
+        let e = SeriesReader::open(&dir.join("absent.h5"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("absent.h5") && e.contains("no such file"), "{e}");
         // No file: nothing to reopen.
         assert!(XdmfWriter::reopen(&dir, "absent", 0.2).unwrap().is_none());
         std::fs::remove_dir_all(&dir).unwrap();

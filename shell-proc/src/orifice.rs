@@ -9,7 +9,14 @@
 //! lies in the disk and in no projected triangle is open. The open area is h² times their
 //! count: its error is of the order of the perimeters of the disk and of the leaflets'
 //! shadows times h (first order in h), 2πR·h ≈ 0.03 cm² for R = 1.3 cm and n = 256.
+//!
+//! A run with `[participant.params.orifice]` records `open_area` at every step; for a run
+//! without one, [`series_open_area`] (the command `shell-proc open-area shell.h5 --radius R`)
+//! measures it afterwards at each output of `shell.h5`, on the same tessellation.
 
+use std::path::Path;
+
+use iga::output::{CellKind, SeriesReader};
 use serde::Deserialize;
 
 use crate::ShellError;
@@ -211,6 +218,34 @@ pub fn triangles(cells: &[i64], nodes: usize) -> Vec<[usize; 3]> {
     out
 }
 
+/// The open area at each output of the shell series `path` (a run's `shell.h5`): (output
+/// time, cm²) per output, its quadrilaterals split into triangles as the participant does.
+///
+/// # Errors
+/// [`ShellError::Parameter`] for a bad disk (as [`Orifice::new`]) or a series of volume
+/// cells; [`ShellError::Iga`] naming the file when it cannot be read.
+pub fn series_open_area(path: &Path, spec: &OrificeSpec) -> Result<Vec<(f64, f64)>, ShellError> {
+    let mut orifice = Orifice::new(spec)?;
+    let series = SeriesReader::open(path)?;
+    if series.kind() != CellKind::Quadrilateral {
+        return Err(ShellError::param(
+            "series",
+            format!(
+                "{}: volume cells; a shell's surface series (shell.h5) is needed",
+                path.display()
+            ),
+        ));
+    }
+    let tri = triangles(series.cells(), 4);
+    (0..series.times().len())
+        .map(|k| {
+            let flat = series.geometry(k)?;
+            let points: Vec<[f64; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            Ok((series.times()[k], orifice.open_area(&points, &tri)))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -280,6 +315,56 @@ mod tests {
             let hidden = disk - o.open_area(&p, &t);
             assert!((hidden - 1.44).abs() < 4.0 * 1.2 * 2.6 / 256.0, "{hidden}");
         }
+    }
+
+    /// A series of a square that slides off the disk: its open area at each output is the
+    /// disk less the square's part in it, as measured on the points directly.
+    #[test]
+    fn a_series_open_area_follows_its_outputs() {
+        use iga::output::{Tessellation, XdmfWriter};
+        let dir = std::env::temp_dir().join(format!("orifice-series-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let s = spec([0.0, 0.0, 1.0], 256);
+        let mut o = Orifice::new(&s).unwrap();
+        let (square, _) = square(&o, 1.2, 0.3);
+        let flat: Vec<f64> = square.iter().flatten().copied().collect();
+        let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..4).map(|i| (vec![i], vec![1.0])).collect();
+        let tess = Tessellation::from_rows(CellKind::Quadrilateral, &rows, vec![0, 1, 2, 3]);
+        let mut w = XdmfWriter::create(&dir, "shell", &tess, &flat).unwrap();
+        // At rest (the reference geometry), then moved by 1 and by 3 cm along x.
+        w.write_step(0.0, None, &[]).unwrap();
+        let moved = |dx: f64| -> Vec<f64> {
+            flat.chunks_exact(3)
+                .flat_map(|c| [c[0] + dx, c[1], c[2]])
+                .collect()
+        };
+        w.write_step(0.1, Some(&moved(1.0)), &[]).unwrap();
+        w.write_step(0.2, Some(&moved(3.0)), &[]).unwrap();
+        drop(w);
+        let got = series_open_area(&dir.join("shell.h5"), &s).unwrap();
+        let disk = o.disk_area();
+        let mut at = |dx: f64| {
+            let m = moved(dx);
+            let p: Vec<[f64; 3]> = m.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            o.open_area(&p, &triangles(&[0, 1, 2, 3], 4))
+        };
+        assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), [0.0, 0.1, 0.2]);
+        assert_eq!(got[0].1, at(0.0));
+        assert_eq!(got[1].1, at(1.0));
+        assert_eq!(got[2].1, disk, "the square off the disk");
+        // At rest it hides its 1.44 cm² (within its perimeter's cells).
+        assert!(
+            (disk - got[0].1 - 1.44).abs() < 4.0 * 1.2 * 2.6 / 256.0,
+            "{got:?}"
+        );
+        assert!(got[1].1 > got[0].1 && got[1].1 < disk, "{got:?}");
+        // A file that is not there is named.
+        let e = series_open_area(&dir.join("absent.h5"), &s)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("absent.h5"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
