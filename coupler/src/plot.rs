@@ -257,6 +257,37 @@ pub fn heat_map(
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
 }
 
+/// The corner of the box `x` × `y` whose rectangle two fifths wide and one fifth high holds
+/// the fewest of `points` (the first such of upper left, upper right, lower left, lower
+/// right): where a scatter panel's legend hides the least.
+fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> SeriesLabelPosition {
+    let corners = [
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::LowerLeft,
+        SeriesLabelPosition::LowerRight,
+    ];
+    let mut count = [0usize; 4];
+    for (a, b) in points {
+        let u = (a - x.0) / (x.1 - x.0);
+        let v = (b - y.0) / (y.1 - y.0);
+        let (left, right) = (u <= 0.4, u >= 0.6);
+        let (low, high) = (v <= 0.2, v >= 0.8);
+        for (k, hit) in [high && left, high && right, low && left, low && right]
+            .into_iter()
+            .enumerate()
+        {
+            count[k] += usize::from(hit);
+        }
+    }
+    let best = (0..4).min_by_key(|&k| count[k]).expect("four corners");
+    corners[best].clone()
+}
+
 /// A named set of points of a [`ScatterPanel`]: (legend, points, joined in order).
 pub type PointSet<'a> = (&'a str, Vec<(f64, f64)>, bool);
 
@@ -373,6 +404,7 @@ pub fn scatter(path: &Path, cols: usize, panels: &[ScatterPanel<'_>]) -> Result<
             if text && panel.sets.len() > 1 {
                 chart
                     .configure_series_labels()
+                    .position(emptiest_corner(pts(), (x0, x1), (y0, y1)))
                     .background_style(WHITE.mix(0.8))
                     .border_style(BLACK)
                     .label_font(("sans-serif", 13))
@@ -383,4 +415,21 @@ pub fn scatter(path: &Path, cols: usize, panels: &[ScatterPanel<'_>]) -> Result<
         root.present().map_err(|e| err(e.to_string()))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The legend goes to the corner no point is in: here the lower right.
+    #[test]
+    fn the_legend_goes_where_no_point_is() {
+        let pts = [(0.1, 0.9), (0.9, 0.9), (0.1, 0.1), (0.5, 0.5)];
+        let c = emptiest_corner(pts.into_iter(), (0.0, 1.0), (0.0, 1.0));
+        assert_eq!(c, SeriesLabelPosition::LowerRight);
+        // With every corner taken, the first of the fewest.
+        let pts = [(0.1, 0.9), (0.9, 0.9), (0.95, 0.95), (0.1, 0.1), (0.9, 0.1)];
+        let c = emptiest_corner(pts.into_iter(), (0.0, 1.0), (0.0, 1.0));
+        assert_eq!(c, SeriesLabelPosition::UpperLeft);
+    }
 }
