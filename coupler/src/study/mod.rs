@@ -36,10 +36,12 @@
 //! `DIR/designs/design-NNN/result.json` ([`DesignResult`]):
 //! - quasi-steady: the closing run's CA (surface measure, `valve.ca`, and the paper's pair
 //!   count, `valve.ca_pairs`) and regurgitant flow, the opening run's Gorlin EOA and forward
-//!   flow, each the median over the last `average` steps ([`crate::cycle::median_last`]:
-//!   one step's pressure spike at the jet probe must not move a design's EOA);
-//! - cycle: the run's cycle figures ([`crate::cycle::CycleFigures`]: the EOA at peak
-//!   systole, the largest CA over diastole, opening and closing times, volumes);
+//!   flow, and the leaflets' geometric open area (`valve.open_area`, when the opening
+//!   case's shell has an `[orifice]`), each the median over the last `average` steps
+//!   ([`crate::cycle::median_last`]: one step's pressure spike at the jet probe must not move
+//!   a design's EOA);
+//! - cycle: the run's cycle figures ([`crate::cycle::CycleFigures`]: the EOA and the open
+//!   area at peak systole, the largest CA over diastole, opening and closing times, volumes);
 //! - both: the leaflet metrics of the geometry (area, free-edge length, height, belly depth,
 //!   the largest |Gaussian curvature|: how far the leaflet is from developable, a measure of
 //!   how hard it is to cut from a flat sheet), the status and the wall time; quasi-steady,
@@ -535,6 +537,8 @@ fn figures(
             r.eoa = Some(median(get("fluid.gorlin_eoa")?, n));
             r.eoa_spread = Some(spread(get("fluid.gorlin_eoa")?, n));
             r.forward_flow = Some(median(get("fluid.outlet_flow_rate")?, n));
+            // Only a case whose shell measures it (`[orifice]`).
+            r.open_area = sum.series.get("valve.open_area").map(|a| median(a, n));
         }
         _ => {
             let f = sum.cycle.clone().ok_or("cycle run: no cycle figures")?;
@@ -545,6 +549,7 @@ fn figures(
             r.t_close = f.t_close;
             r.forward_volume = Some(f.forward_volume);
             r.regurgitant_volume = Some(f.regurgitant_volume);
+            r.open_area = f.open_area_peak_systole;
         }
     }
     Ok(())

@@ -69,6 +69,12 @@ pub struct DesignResult {
     /// Quasi-steady: the same of the CA over the closing run's last steps.
     #[serde(default)]
     pub ca_spread: Option<f64>,
+    /// The leaflets' geometric open area, cm² (the orifice disk no leaflet covers, seen along
+    /// the axis: the shell's `valve.open_area`, in a case whose shell has an `[orifice]`):
+    /// quasi-steady, the median of the opening run's last steps; cycle, its mean over peak
+    /// systole.
+    #[serde(default)]
+    pub open_area: Option<f64>,
     /// The coupling windows accepted at the pass cap over the design's runs (their
     /// summaries' `unconverged_steps`; a case with `on_max_iterations = "continue"`).
     #[serde(default)]
@@ -185,7 +191,7 @@ pub fn rows(study: &Study, out: &Path) -> Vec<Row> {
 }
 
 /// The CSV header.
-const HEADER: [&str; 25] = [
+const HEADER: [&str; 26] = [
     "design",
     "x1",
     "x2",
@@ -210,6 +216,7 @@ const HEADER: [&str; 25] = [
     "eoa_spread",
     "ca_spread",
     "unconverged",
+    "open_area",
     "units",
 ];
 
@@ -258,6 +265,7 @@ pub fn write_table(study: &Study, out: &Path) -> Result<(), CouplerError> {
             opt(r.eoa_spread),
             opt(r.ca_spread),
             r.unconverged.map_or(String::new(), |n| n.to_string()),
+            opt(r.open_area),
             if k == 0 {
                 "cm, cm², mL/s, s, mL, 1/cm²".into()
             } else {

@@ -192,6 +192,11 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
             }
             sum.series
                 .insert("fluid.outlet_flow_rate".into(), vec![-20.0; 12]);
+            if name == "opening" {
+                // The leaflets' open area (an opening case with an `[orifice]`), opening.
+                let open: Vec<f64> = (0..12).map(|k| 1.0 + 0.25 * f64::from(k)).collect();
+                sum.series.insert("valve.open_area".into(), open);
+            }
             // Windows accepted at the pass cap: 2 in the closing run, 1 in the opening.
             sum.unconverged_steps = if name == "closing" { 2 } else { 1 };
             std::fs::create_dir_all(dir.join(name)).unwrap();
@@ -209,6 +214,12 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     );
     assert!((mean10 - 3.27134).abs() < 1e-12);
     assert_eq!(r(0).regurgitant_flow, Some(20.0));
+    // The open area's last ten, 1.5 … 3.75: the median 2.625.
+    assert!(
+        (r(0).open_area.unwrap() - 2.625).abs() < 1e-12,
+        "{:?}",
+        r(0).open_area
+    );
     // Its spreads: the CA steady; the EOA's middle half, 3.2339..3.3296 over its median, the
     // spikes left out: steady.
     assert_eq!(r(0).ca_spread, Some(0.0));

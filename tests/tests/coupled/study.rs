@@ -61,6 +61,26 @@ fn assert_row_is_its_runs(out: &std::path::Path, row: &serde_json::Value, k: usi
     assert_eq!(row["ca"].as_f64().unwrap(), ca);
     assert_eq!(row["eoa"].as_f64().unwrap(), eoa);
     assert!(eoa.is_finite() && eoa > 0.0, "EOA {eoa}");
+    // The leaflets' open area, as the opening run's shell measured it each step, and against
+    // `shell-proc open-area` on its `shell.h5`: 2 ms into the 20 ms ramp the leaflets have
+    // hardly moved (by 0.1 % of the area at step 10 in `paper-36`), so the open area at steps
+    // 1 and 2 is the unloaded valve's, output 0 of the file.
+    let open = mean_last(&opening["series"]["valve.open_area"], 2);
+    assert_eq!(row["open_area"].as_f64().unwrap(), open);
+    let o = std::process::Command::new(valsalva_tests::bin_dir().join("shell-proc"))
+        .args(["open-area", "--radius", "1.43", "--json"])
+        .arg(d.join("opening/shell.h5"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let file: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let unloaded = file["outputs"][0]["open_area"].as_f64().unwrap();
+    assert_eq!(file["outputs"][0]["time"].as_f64(), Some(0.0));
+    eprintln!("design {k}: open area {open:.4} cm² at steps 1-2, {unloaded:.4} unloaded");
+    assert!(
+        unloaded > 1.0 && (open - unloaded).abs() < 0.01 * unloaded,
+        "open area {open} at steps 1-2, {unloaded} unloaded"
+    );
     for run in ["closing", "opening"] {
         let m: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(d.join(run).join("design/metrics.json")).unwrap(),
