@@ -613,7 +613,8 @@ impl XdmfWriter {
 /// geometry (for post-processing a run's results, e.g. `shell-proc open-area`).
 ///
 /// The file is opened read-only without HDF5's file lock, so a series a run is still writing
-/// can be read: its times are those flushed when it was opened.
+/// can be read, at best effort (not HDF5's single-writer/multiple-reader mode): its times are
+/// those flushed when it was opened, and an output being written may be missing.
 pub struct SeriesReader {
     path: PathBuf,
     file: hdf5::File,
@@ -705,7 +706,11 @@ impl SeriesReader {
         if k >= self.times.len() {
             return Err(IgaError::Output {
                 path: self.path.display().to_string(),
-                detail: format!("output {k}: the series has {}", self.times.len()),
+                detail: format!(
+                    "output {k}: the series has {} outputs (0 to {})",
+                    self.times.len(),
+                    self.times.len().saturating_sub(1)
+                ),
             });
         }
         let step = format!("{k:06}");

@@ -228,13 +228,12 @@ pub fn series_open_area(path: &Path, spec: &OrificeSpec) -> Result<Vec<(f64, f64
     let mut orifice = Orifice::new(spec)?;
     let series = SeriesReader::open(path)?;
     if series.kind() != CellKind::Quadrilateral {
-        return Err(ShellError::param(
-            "series",
-            format!(
-                "{}: volume cells; a shell's surface series (shell.h5) is needed",
-                path.display()
-            ),
-        ));
+        return Err(ShellError::Iga(iga::IgaError::Output {
+            path: path.display().to_string(),
+            detail: "a series of volume cells: the open area needs a shell's surface series \
+                     (shell.h5)"
+                .into(),
+        }));
     }
     let tri = triangles(series.cells(), 4);
     (0..series.times().len())

@@ -194,7 +194,9 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
                 .insert("fluid.outlet_flow_rate".into(), vec![-20.0; 12]);
             if name == "opening" {
                 // The leaflets' open area (an opening case with an `[orifice]`), opening.
-                let open: Vec<f64> = (0..12).map(|k| 1.0 + 0.25 * f64::from(k)).collect();
+                // A spike at step 11: the median leaves it out, a mean would not.
+                let mut open: Vec<f64> = (0..12).map(|k| 1.0 + 0.25 * f64::from(k)).collect();
+                open[11] = 40.0;
                 sum.series.insert("valve.open_area".into(), open);
             }
             // Windows accepted at the pass cap: 2 in the closing run, 1 in the opening.
@@ -214,7 +216,7 @@ fn done_designs_are_read_again_off_their_runs_by_the_median() {
     );
     assert!((mean10 - 3.27134).abs() < 1e-12);
     assert_eq!(r(0).regurgitant_flow, Some(20.0));
-    // The open area's last ten, 1.5 … 3.75: the median 2.625.
+    // The open area's last ten, 1.5 … 3.5 and the spike: the median 2.625 (the mean 6.25).
     assert!(
         (r(0).open_area.unwrap() - 2.625).abs() < 1e-12,
         "{:?}",
