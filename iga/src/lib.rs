@@ -16,7 +16,7 @@
 //! | nonlinear | [`newton`] | the one Newton driver (Armijo or growth line search, Params/Info/Error) and the static load path that cuts failed increments |
 //! | search | [`locate`] | physical point → (patch, ξ) in a deformed volume |
 //! | motion | [`mesh_motion`] | control-point displacement from the boundary's by Jacobian-stiffened linear elastostatics, factored once (ALE mesh motion, morphing) |
-//! | output | [`output`] | fields sampled on a tessellation of each element, HDF5 + XDMF for ParaView |
+//! | output | [`output`] | fields sampled on a tessellation of each element, HDF5 + XDMF for ParaView, read back by `SeriesReader` |
 //!
 //! ## Conventions
 //! - Control points are stored u fastest, then v, then w. Global index g of a control point is
